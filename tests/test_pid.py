@@ -134,6 +134,7 @@ def test_integral_limit_bounds_disturbance_rejection():
         ({"kp": 1.0, "error_limit": -0.05}, r"error_limit must be > 0 \(inf for no limit\)"),
         ({"kp": 2000.0, "kp_max": 1000.0}, r"kp must be <= 1000.0, got \[2000. 2000.\]"),
         ({"kp": 1.0, "ki": 20.0, "ki_max": 10.0}, r"ki must be <= 10.0, got \[20. 20.\]"),
+        ({"kp": 1.0, "kp_max": -5.0}, r"kp_max must be > 0 \(inf for no limit\), got \[-5. -5.\]"),
         ({"kp": 400.0, "kd_max": 30.0}, r"kd must be <= 30.0, got \[40. 40.\]"),
     ],
 )

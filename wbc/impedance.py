@@ -23,7 +23,14 @@ import numpy as np
 
 from .control import as_gain
 from .errors import InvalidInput, InvalidShape
-from .pid import PANDA_INSERTION_LIMITS, ClippedIntegral, _as_vector, as_limit
+from .pid import (
+    PANDA_INSERTION_LIMITS,
+    ClippedIntegral,
+    _as_bound,
+    _as_vector,
+    as_limit,
+    bounded_gain,
+)
 
 __all__ = ["CartesianImpedance", "critical_damping"]
 
@@ -128,12 +135,15 @@ class CartesianImpedance:
         if not isinstance(dim, int | np.integer) or dim < 1:
             raise InvalidInput(f"dim must be a positive integer, got {dim!r}")
         self.dim = int(dim)
-        self.stiffness_max = stiffness_max
-        self._stiffness = as_gain(stiffness, self.dim, "stiffness", maximum=stiffness_max)
+        self.stiffness_max = _as_bound(stiffness_max, self.dim, "stiffness_max")
+        self._stiffness = bounded_gain(stiffness, self.dim, "stiffness", self.stiffness_max)
         self._damping_diag = None if damping is None else as_gain(damping, self.dim, "damping")
         self.damping_ratio = as_gain(damping_ratio, self.dim, "damping_ratio")
-        self.integral_gain = as_gain(
-            integral_gain, self.dim, "integral_gain", maximum=integral_gain_max
+        self.integral_gain = bounded_gain(
+            integral_gain,
+            self.dim,
+            "integral_gain",
+            _as_bound(integral_gain_max, self.dim, "integral_gain_max"),
         )
         self.error_limit = (
             None if error_limit is None else as_limit(error_limit, self.dim, "error_limit")
@@ -200,7 +210,7 @@ class CartesianImpedance:
         The integral is kept and the default damping follows the new stiffness, so the
         wrench changes continuously. On an error nothing changes.
         """
-        self._stiffness = as_gain(stiffness, self.dim, "stiffness", maximum=self.stiffness_max)
+        self._stiffness = bounded_gain(stiffness, self.dim, "stiffness", self.stiffness_max)
         if self._damping_diag is None:
             self._damping = None
 

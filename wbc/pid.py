@@ -24,7 +24,14 @@ import numpy as np
 from .control import as_gain
 from .errors import InvalidInput, InvalidShape
 
-__all__ = ["PID", "ClippedIntegral", "GainLimits", "PANDA_INSERTION_LIMITS", "as_limit"]
+__all__ = [
+    "PID",
+    "ClippedIntegral",
+    "GainLimits",
+    "PANDA_INSERTION_LIMITS",
+    "as_limit",
+    "bounded_gain",
+]
 
 
 def as_limit(value: float | np.ndarray, dim: int, name: str) -> np.ndarray:
@@ -40,6 +47,29 @@ def as_limit(value: float | np.ndarray, dim: int, name: str) -> np.ndarray:
         raise InvalidShape(name, arr.shape, (dim,))
     if np.any(np.isnan(arr)) or np.any(arr <= 0.0):
         raise InvalidInput(f"{name} must be > 0 (inf for no limit), got {arr}")
+    return arr
+
+
+def _as_bound(value: float | np.ndarray | None, dim: int, name: str):
+    """A validated gain bound: None, a float, or a (dim,) array (all > 0, inf allowed)."""
+    if value is None:
+        return None
+    arr = as_limit(value, dim, name)
+    return float(arr[0]) if np.ndim(value) == 0 else arr
+
+
+def bounded_gain(
+    value: float | np.ndarray, dim: int, name: str, maximum: float | np.ndarray | None
+) -> np.ndarray:
+    """:func:`wbc.control.as_gain` with a scalar or per-axis (dim,) upper bound.
+
+    Raises:
+        InvalidInput: negative, non-finite or above ``maximum`` (never clipped).
+        InvalidShape: wrong length.
+    """
+    arr = as_gain(value, dim, name)
+    if maximum is not None and np.any(arr > maximum):
+        raise InvalidInput(f"{name} must be <= {maximum}, got {arr}")
     return arr
 
 
@@ -174,11 +204,13 @@ class PID:
         if not isinstance(dim, int | np.integer) or dim < 1:
             raise InvalidInput(f"dim must be a positive integer, got {dim!r}")
         self.dim = int(dim)
-        self.kp_max, self.ki_max, self.kd_max = kp_max, ki_max, kd_max
-        self.kp = as_gain(kp, self.dim, "kp", maximum=kp_max)
-        self.ki = as_gain(ki, self.dim, "ki", maximum=ki_max)
+        self.kp_max = _as_bound(kp_max, self.dim, "kp_max")
+        self.ki_max = _as_bound(ki_max, self.dim, "ki_max")
+        self.kd_max = _as_bound(kd_max, self.dim, "kd_max")
+        self.kp = bounded_gain(kp, self.dim, "kp", self.kp_max)
+        self.ki = bounded_gain(ki, self.dim, "ki", self.ki_max)
         kd = 2.0 * np.sqrt(self.kp) if kd is None else kd
-        self.kd = as_gain(kd, self.dim, "kd", maximum=kd_max)
+        self.kd = bounded_gain(kd, self.dim, "kd", self.kd_max)
         self.error_limit = (
             None if error_limit is None else as_limit(error_limit, dim, "error_limit")
         )
@@ -239,9 +271,9 @@ class PID:
         changes. A new ``ki`` rescales the integral so that ``ki e_I`` is continuous (see the
         class docstring). ``kd`` is not recomputed from a new ``kp``.
         """
-        new_kp = self.kp if kp is None else as_gain(kp, self.dim, "kp", maximum=self.kp_max)
-        new_ki = self.ki if ki is None else as_gain(ki, self.dim, "ki", maximum=self.ki_max)
-        new_kd = self.kd if kd is None else as_gain(kd, self.dim, "kd", maximum=self.kd_max)
+        new_kp = self.kp if kp is None else bounded_gain(kp, self.dim, "kp", self.kp_max)
+        new_ki = self.ki if ki is None else bounded_gain(ki, self.dim, "ki", self.ki_max)
+        new_kd = self.kd if kd is None else bounded_gain(kd, self.dim, "kd", self.kd_max)
         if ki is not None:
             factor = np.divide(self.ki, new_ki, out=np.zeros(self.dim), where=new_ki > 0.0)
             self._integral.rescale(factor)
