@@ -186,7 +186,7 @@ def build_trifinger(
             reftype=mujoco.mjtObj.mjOBJ_GEOM,
             refname=f"fingertip{i}_geom",
         )
-        sensor.intprm[:3] = [3, 3, 1]  # data = found|force, reduce = netforce, num = 1
+        sensor.intprm[:3] = [2, 3, 1]  # data = force, reduce = netforce, num = 1
 
     for geom in spec.geoms:  # the links' collision hulls: hidden in renders (group 3)
         if geom.contype or geom.conaffinity:

@@ -1,0 +1,190 @@
+"""TriFinger Pro scene: Pinocchio and MuJoCo agree, sensors and contacts behave."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pinocchio as pin
+import pytest
+import wbc.models
+from wbc.models.trifinger import HOME_CONFIGURATION, build_trifinger
+
+from wbc.errors import InvalidInput, ModelNotFound
+from wbc.plant import MujocoPlant
+
+
+@pytest.fixture(scope="module")
+def scene():
+    return build_trifinger()
+
+
+def _rel(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.max(np.abs(a - b)) / max(np.max(np.abs(b)), 1e-12))
+
+
+def _tip_ids(scene):
+    return [scene.robot.frame_id(scene.frames[f"fingertip{i}"]) for i in range(3)]
+
+
+def _ik(scene, q, finger, target, iters=50):
+    """Position IK of one fingertip (Gauss-Newton in Pinocchio)."""
+    model, data = scene.robot.model, scene.robot.model.createData()
+    fid = _tip_ids(scene)[finger]
+    q = q.copy()
+    for _ in range(iters):
+        pin.framesForwardKinematics(model, data, q)
+        err = target - data.oMf[fid].translation
+        jac = pin.computeFrameJacobian(model, data, q, fid, pin.LOCAL_WORLD_ALIGNED)[:3]
+        q = np.clip(
+            q + np.linalg.lstsq(jac, err, rcond=None)[0],
+            scene.robot.position_lower,
+            scene.robot.position_upper,
+        )
+    return q, float(np.linalg.norm(err))
+
+
+def test_structure_and_params(scene):
+    assert scene.robot.nq == scene.robot.nv == 9 and not scene.robot.floating_base
+    assert scene.joint_names == scene.robot.joint_names
+    m = scene.mj_model
+    assert m.nu == 9
+    np.testing.assert_allclose(m.actuator_ctrlrange, [[-0.396, 0.396]] * 9)
+    np.testing.assert_allclose(scene.params["torque_limit_Nm"], 0.396)
+    # joint limits of the URDF in both models
+    for k, name in enumerate(scene.robot.joint_names):
+        np.testing.assert_allclose(
+            m.joint(name).range, [scene.robot.position_lower[k], scene.robot.position_upper[k]]
+        )
+        assert m.jnt_limited[m.joint(name).id]
+    # no armature, damping or dry friction in MuJoCo (Pinocchio has none)
+    assert np.all(m.dof_armature == 0) and np.all(m.dof_damping == 0)
+    assert np.all(m.dof_frictionloss == 0)
+    assert scene.params["cube_mass_kg"] == pytest.approx(0.094)
+    body = m.body(scene.objects["object"])
+    assert body.mass[0] == pytest.approx(0.094)
+    np.testing.assert_allclose(body.inertia, [0.094 * 0.065**2 / 6] * 3, rtol=1e-9)
+    cuboid = build_trifinger("cuboid")
+    cb = cuboid.mj_model.body(cuboid.objects["object"])
+    assert cb.mass[0] == pytest.approx(cuboid.params["cuboid_mass_kg"])
+    np.testing.assert_allclose(cuboid.params["cuboid_size_m"], [0.02, 0.08, 0.02])
+
+
+def test_bad_options_and_registry():
+    with pytest.raises(InvalidInput, match=r"unknown object 'sphere'; valid objects: \['cube'"):
+        build_trifinger("sphere")
+    with pytest.raises(ModelNotFound, match=r"unknown model 'nope'; valid models: \[.*'trifinger'"):
+        wbc.models.load("nope")
+    assert wbc.models.load("trifinger", object="none").objects == {}
+
+
+def test_dynamics_match_pinocchio(scene):
+    """Mass matrix, bias forces, gravity and tip positions agree on random states."""
+    plant = MujocoPlant(scene)
+    m, d = plant.model, plant.data
+    model = scene.robot.model
+    data = model.createData()
+    rng = np.random.default_rng(7)
+    idx = plant._mj_dadr
+    worst = dict.fromkeys(["M", "h", "g", "tip"], 0.0)
+    for _ in range(20):
+        q = scene.robot.random_configuration(rng)
+        v = rng.normal(0.0, 2.0, 9)
+        plant.to_mujoco(q, v, d.qpos, d.qvel)
+        mujoco.mj_forward(m, d)
+        mass = np.zeros((m.nv, m.nv))
+        mujoco.mj_fullM(m, d, mass)
+        mass_pin = pin.crba(model, data, q)
+        mass_pin = np.triu(mass_pin) + np.triu(mass_pin, 1).T
+        worst["M"] = max(worst["M"], _rel(mass[np.ix_(idx, idx)], mass_pin))
+        worst["h"] = max(worst["h"], _rel(d.qfrc_bias[idx], pin.rnea(model, data, q, v, 0 * v)))
+        pin.framesForwardKinematics(model, data, q)
+        roles = ["fingertip0", "fingertip1", "fingertip2"]
+        for role, fid in zip(roles, _tip_ids(scene), strict=True):
+            err = np.abs(plant.site_position(role) - data.oMf[fid].translation).max()
+            worst["tip"] = max(worst["tip"], err)
+        d.qvel[:] = 0.0
+        mujoco.mj_forward(m, d)
+        gravity = pin.computeGeneralizedGravity(model, data, q)
+        worst["g"] = max(worst["g"], _rel(d.qfrc_bias[idx], gravity))
+    assert worst["M"] < 1e-6 and worst["h"] < 1e-6 and worst["g"] < 1e-6, worst
+    assert worst["tip"] < 1e-9, worst
+
+
+def test_gravity_compensation_holds_still(scene):
+    plant = MujocoPlant(scene)
+    model = scene.robot.model
+    data = model.createData()
+    state = plant.reset(HOME_CONFIGURATION)
+    tips_start = np.array([plant.site_position(f"fingertip{i}") for i in range(3)])
+    for _ in range(5000):  # 5 s
+        plant.apply(pin.computeGeneralizedGravity(model, data, state.q))
+        state = plant.step()
+    assert state.t == pytest.approx(5.0)
+    tips_end = np.array([plant.site_position(f"fingertip{i}") for i in range(3)])
+    assert np.abs(tips_end - tips_start).max() < 1e-3
+    # without compensation the fingers fall (the check above can fail)
+    plant.reset(HOME_CONFIGURATION)
+    for _ in range(200):
+        plant.apply(np.zeros(9))
+        plant.step()
+    assert np.abs(plant.site_position("fingertip0") - tips_start[0]).max() > 5e-3
+
+
+def test_fingertip_sensor_reads_pressing_force():
+    """Press tip 0 down on the table with f = 1 N via tau = g + J^T f: the sensors read 1 N."""
+    scene = build_trifinger("none")
+    q0, err = _ik(scene, HOME_CONFIGURATION, 0, np.array([0.12, 0.0, 0.01]))
+    assert err < 1e-9
+    plant = MujocoPlant(scene)
+    state = plant.reset(q0)
+    assert state.sensors["fingertip0_touch"][0] == 0.0
+    np.testing.assert_array_equal(state.sensors["fingertip0_force"], np.zeros(3))
+    assert state.sensors["fingertip0_tip_force"][0] == pytest.approx(0.05)
+    model, data = scene.robot.model, scene.robot.model.createData()
+    fid = _tip_ids(scene)[0]
+    force_down_N = 1.0
+    for _ in range(1000):
+        jac = pin.computeFrameJacobian(model, data, state.q, fid, pin.LOCAL_WORLD_ALIGNED)[:3]
+        tau = pin.computeGeneralizedGravity(model, data, state.q)
+        tau += jac.T @ np.array([0.0, 0.0, -force_down_N]) - 0.01 * state.v
+        assert np.all(np.abs(tau) < 0.396)  # within the motor limits: nothing clipped
+        plant.apply(tau)
+        state = plant.step()
+    s = state.sensors
+    assert s["fingertip0_touch"][0] == pytest.approx(force_down_N, rel=0.02)
+    # the table pushes the tip up
+    np.testing.assert_allclose(s["fingertip0_force"], [0.0, 0.0, force_down_N], atol=0.02)
+    assert s["fingertip0_tip_force"][0] == pytest.approx(0.05 + force_down_N / 5.0, abs=0.005)
+    assert s["fingertip1_touch"][0] == 0.0 and s["fingertip2_touch"][0] == 0.0
+
+
+def test_cube_rests_and_a_fingertip_pushes_it(scene):
+    plant = MujocoPlant(scene)
+    start, end = np.array([0.11, 0.0, 0.03]), np.array([0.0, 0.0, 0.03])
+    q0, _ = _ik(scene, HOME_CONFIGURATION, 0, start)
+    state = plant.reset(q0)
+    model, data = scene.robot.model, scene.robot.model.createData()
+    fid = _tip_ids(scene)[0]
+    max_push_N = 0.0
+    for k in range(2500):
+        t = k * plant.control_period
+        if k == 500:  # resting for 0.5 s: on the table, still
+            position, quat = plant.object_pose("object")
+            assert position[2] == pytest.approx(0.0325, abs=1e-3)
+            np.testing.assert_allclose(position[:2], 0.0, atol=1e-6)
+            assert np.abs(np.concatenate(plant.object_velocity("object"))).max() < 1e-3
+        target = start + np.clip((t - 0.5) / 1.5, 0.0, 1.0) * (end - start)
+        pin.framesForwardKinematics(model, data, state.q)
+        jac = pin.computeFrameJacobian(model, data, state.q, fid, pin.LOCAL_WORLD_ALIGNED)[:3]
+        force = 200.0 * (target - data.oMf[fid].translation) - 5.0 * (jac @ state.v)
+        tau = pin.computeGeneralizedGravity(model, data, state.q)
+        tau[:3] += (jac.T @ force)[:3]
+        tau[3:] += 0.5 * (q0[3:] - state.q[3:]) - 0.02 * state.v[3:]
+        plant.apply(tau)
+        state = plant.step()
+        max_push_N = max(max_push_N, state.sensors["fingertip0_touch"][0])
+    position, _ = plant.object_pose("object")
+    assert position[0] < -0.02  # pushed along -x by more than 2 cm
+    assert abs(position[1]) < 0.005 and position[2] == pytest.approx(0.0325, abs=1e-3)
+    # sliding needs about mu m g = 0.5 * 0.094 * 9.81 = 0.46 N
+    assert 0.3 < max_push_N < 2.0
