@@ -42,6 +42,7 @@ the hand's z axis points down and its x axis along world x (:data:`HAND_DOWN_ROT
 
 from __future__ import annotations
 
+import numbers
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -51,7 +52,7 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 
-from wbc.errors import InvalidInput, InvalidJoint
+from wbc.errors import InvalidInput, InvalidJoint, ModelNotFound
 from wbc.robot import RobotModel
 
 from .assets import example_robot_data_dir
@@ -129,13 +130,15 @@ def _choice(name: str, value: str, valid: Mapping[str, Any]) -> Any:
     return valid[value]
 
 
-def _per_joint(name: str, values: Mapping[str, float] | None, default: Mapping[str, float]):
+def _per_joint(
+    name: str, values: Mapping[str, float] | None, default: Mapping[str, float]
+) -> dict[str, float]:
     out = dict(default)
     for joint, value in (values or {}).items():
         if joint not in out:
             raise InvalidJoint(joint, JOINT_NAMES)
-        if not np.isfinite(value) or value < 0.0:
-            raise InvalidInput(f"{name}[{joint!r}] must be >= 0, got {value!r}")
+        if not isinstance(value, numbers.Real) or not np.isfinite(value) or value < 0.0:
+            raise InvalidInput(f"{name}[{joint!r}] must be a number >= 0, got {value!r}")
         out[joint] = float(value)
     return out
 
@@ -185,9 +188,12 @@ def _urdf_for_mujoco(urdf: Path, finger_opening_m: float) -> str:
         mesh.set("filename", str(meshes / mesh.get("filename", "").rsplit("/", 1)[-1]))
     for joint in root.findall("joint"):
         if joint.get("name") in FINGER_JOINTS:
-            axis = np.array([float(a) for a in joint.find("axis").get("xyz").split()])
-            origin = joint.find("origin")
-            xyz = np.array([float(a) for a in origin.get("xyz").split()]) + finger_opening_m * axis
+            axis_tag, origin = joint.find("axis"), joint.find("origin")
+            if axis_tag is None or origin is None:
+                raise ModelNotFound(f"{urdf}: finger joint {joint.get('name')!r} lacks axis/origin")
+            axis = np.array([float(a) for a in axis_tag.get("xyz", "1 0 0").split()])
+            xyz = np.array([float(a) for a in origin.get("xyz", "0 0 0").split()])
+            xyz += finger_opening_m * axis
             origin.set("xyz", " ".join(repr(float(a)) for a in xyz))
             joint.set("type", "fixed")
             for child in list(joint):
@@ -347,7 +353,9 @@ def build_panda(
     Returns:
         The scene: ``robot`` (7 DoF, peg included), ``mj_model``, frames / sites for the roles
         ``hand``, ``tcp``, ``peg_tip``, ``wrist_ft`` (plus the site ``hole``), the object
-        ``hole_base`` (mocap body) and every chosen parameter in ``params``.
+        ``hole_base`` (mocap body) and every chosen parameter in ``params``, including
+        ``q_above_hole_rad``: joint angles [rad] with the peg tip 50 mm above the hole
+        entrance, peg aligned with the hole (hand down).
 
     Raises:
         InvalidInput: a non-positive size, a peg that does not fit the hole or the gripper,
@@ -380,12 +388,23 @@ def build_panda(
         )
     if not isinstance(plant_friction, bool):
         raise InvalidInput(f"plant_friction must be True or False, got {plant_friction!r}")
+    if not plant_friction and (frictionloss_nm or damping_nms):
+        raise InvalidInput(
+            "frictionloss_nm / damping_nms are only used with plant_friction=True "
+            f"(got plant_friction={plant_friction})"
+        )
+    if isinstance(noslip_iterations, bool) or not isinstance(noslip_iterations, numbers.Integral):
+        raise InvalidInput(f"noslip_iterations must be an int >= 0, got {noslip_iterations!r}")
+    if noslip_iterations < 0:
+        raise InvalidInput(f"noslip_iterations must be >= 0, got {noslip_iterations}")
     frictionloss = _per_joint("frictionloss_nm", frictionloss_nm, DEFAULT_FRICTIONLOSS_NM)
     damping = _per_joint("damping_nms", damping_nms, DEFAULT_DAMPING_NMS)
 
     peg: dict[str, Any] | None = None
     finger_opening_m = 0.0
+    peg_mm, length_mm = float("nan"), float("nan")
     if peg_size_mm is not None:
+        peg_mm, length_mm = float(peg_size_mm), float(peg_length_mm)
         side_m = _positive("peg_size_mm", peg_size_mm) / 1000.0
         if side_m >= hole_m:
             raise InvalidInput(
@@ -447,10 +466,10 @@ def build_panda(
         sites |= {"wrist_ft": "wrist_ft", "peg_tip": "peg_tip"}
 
     params: dict[str, Any] = {
-        "peg_size_mm": None if peg is None else float(peg_size_mm),
+        "peg_size_mm": None if peg is None else peg_mm,
         "hole_size_mm": float(hole_size_mm),
-        "clearance_mm": None if peg is None else float(hole_size_mm) - float(peg_size_mm),
-        "peg_length_mm": None if peg is None else float(peg_length_mm),
+        "clearance_mm": None if peg is None else float(hole_size_mm) - peg_mm,
+        "peg_length_mm": None if peg is None else length_mm,
         "peg_mass_kg": None if peg is None else peg["mass_kg"],
         "peg_top_in_hand_m": None if peg is None else _PEG_TOP_IN_HAND_M,
         "peg_tip_in_hand_m": None if peg is None else peg["tip_z_m"],
@@ -484,7 +503,7 @@ def build_panda(
         "ft_force_sensor": "wrist_force" if peg is not None else None,
         "ft_torque_sensor": "wrist_torque" if peg is not None else None,
     }
-    return Scene(
+    scene = Scene(
         name="panda",
         robot=robot,
         mj_model=mj_model,
@@ -494,6 +513,12 @@ def build_panda(
         objects={"hole_base": "hole_base"},
         params=params,
     )
+    if peg is not None:  # a start posture: peg tip 50 mm above the entrance, aligned
+        q_above = solve_peg_tip_ik(scene, hole_position + np.array([0.0, 0.0, 0.05]))
+        params["q_above_hole_rad"] = q_above.tolist()
+    else:
+        params["q_above_hole_rad"] = None
+    return scene
 
 
 # ---------------------------------------------------------------------- helpers

@@ -115,6 +115,15 @@ def test_roles_are_frames_and_sites(scene):
     )
 
 
+def test_start_posture_puts_the_aligned_peg_above_the_hole(scene):
+    model, pdata = scene.robot.model, scene.robot.model.createData()
+    pin.framesForwardKinematics(model, pdata, np.asarray(scene.params["q_above_hole_rad"]))
+    tip = pdata.oMf[scene.robot.frame_id("peg_tip")]
+    hole = np.asarray(scene.params["hole_position_m"])
+    np.testing.assert_allclose(tip.translation, hole + [0, 0, 0.05], atol=1e-9)
+    np.testing.assert_allclose(tip.rotation, scene.params["hand_rotation_for_insertion"], atol=1e-9)
+
+
 def test_registry_builds_panda():
     scene = load("panda", peg_size_mm=25.0)
     assert scene.name == "panda"
@@ -125,9 +134,8 @@ def test_registry_builds_panda():
 def test_gravity_compensation_holds_the_robot_for_5_s(scene):
     m, data = scene.mj_model, scene.make_data()
     model, pdata = scene.robot.model, scene.robot.model.createData()
-    hole = np.asarray(scene.params["hole_position_m"])
     starts = [
-        solve_peg_tip_ik(scene, hole + [0.0, 0.0, 0.1]),
+        np.asarray(scene.params["q_above_hole_rad"]),
         np.array([0.5, 0.3, -0.4, -1.8, 0.6, 2.0, -0.3]),
     ]
     for q0 in starts:
@@ -289,10 +297,9 @@ def test_plant_friction_is_in_mujoco_only():
     assert list(scene.params["plant_frictionloss_nm"].values()) == expected
     np.testing.assert_array_equal(scene.robot.model.friction, 0.0)
     np.testing.assert_array_equal(scene.robot.model.damping, 0.0)
-    # a joint-friction-free build ignores the per-joint values
-    np.testing.assert_array_equal(
-        build_panda(frictionloss_nm={"panda_joint1": 2.0}).mj_model.dof_frictionloss, 0.0
-    )
+    # per-joint values without plant_friction would be silently unused: refused
+    with pytest.raises(InvalidInput, match="only used with plant_friction=True"):
+        build_panda(frictionloss_nm={"panda_joint1": 2.0})
 
 
 @pytest.mark.parametrize("peg_size_mm", [30.0, 31.0])
@@ -314,6 +321,8 @@ def test_bad_values_are_rejected():
         build_panda(peg_size_mm=-1.0)
     with pytest.raises(InvalidInput, match=r"solref .* 2 \* timestep"):
         build_panda(solref=(0.001, 1.0))
+    with pytest.raises(InvalidInput, match="noslip_iterations must be"):
+        build_panda(noslip_iterations=-1)
     with pytest.raises(InvalidInput, match="deeper than the hole"):
         build_panda(insert_depth_mm=50.0)
     with pytest.raises(InvalidJoint, match="panda_joint1") as info:
