@@ -6,9 +6,9 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 import pytest
+from wbc.models.humanoid import ROBOT_NAMES, build_humanoid
 
 from wbc.errors import InvalidInput, ModelNotFound
-from wbc.models.humanoid import ROBOT_NAMES, build_humanoid
 
 RTOL = 1e-6
 
@@ -179,3 +179,66 @@ def test_unknown_robot_lists_valid_names():
 def test_bad_table_mass(mass):
     with pytest.raises(InvalidInput, match="table_mass_kg must be a finite number > 0"):
         build_humanoid(table_mass_kg=mass)
+
+
+def from_mujoco(qpos: np.ndarray, qvel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """MuJoCo (qpos, qvel) -> Pinocchio (q, v)."""
+    q = np.concatenate([qpos[:3], qpos[4:7], [qpos[3]], qpos[7:]])
+    v = qvel.copy()
+    v[:3] = pin.Quaternion(q[3:7]).toRotationMatrix().T @ qvel[:3]
+    return q, v
+
+
+def standing_torques(scene, data: pin.Data, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Joint PD around q_stand plus contact-consistent gravity compensation.
+
+    The corner forces lam (3 per corner, world axes) that hold the base against gravity are
+    the least-norm solution of J_base^T lam = g_base; the joints then apply
+    g_joints - J_joints^T lam (the static torques with the feet carrying the robot).
+    """
+    robot, pm = scene.robot, scene.robot.model
+    q_stand = scene.params["q_stand"]
+    gravity = pin.computeGeneralizedGravity(pm, data, q)
+    pin.computeJointJacobians(pm, data, q)
+    pin.updateFramePlacements(pm, data)
+    corners = [f for r, f in scene.frames.items() if "_foot_corner_" in r]
+    jac = np.vstack(
+        [
+            pin.getFrameJacobian(pm, data, robot.frame_id(f), pin.LOCAL_WORLD_ALIGNED)[:3]
+            for f in corners
+        ]
+    )
+    lam = np.linalg.lstsq(jac[:, :6].T, gravity[:6], rcond=None)[0]
+    kp, kd = 50.0, 0.1  # [N·m/rad], [N·m·s/rad]; kd is small for the light ankle-roll links
+    return gravity[6:] - jac[:, 6:].T @ lam + kp * (q_stand[7:] - q[7:]) - kd * v[6:]
+
+
+def test_stands_on_its_feet_with_contact_consistent_gravity_compensation():
+    """At q_stand the robot stays standing for 3 s under a simple controller of this test.
+
+    (A plain joint PD plus the floating-base gravity torques g(q)[6:] does not hold it:
+    those torques lift the feet instead of carrying the body; it falls within 1 s.)
+    """
+    scene = build_humanoid(table=True)
+    m, pm = scene.mj_model, scene.robot.model
+    d, pd = mujoco.MjData(m), pm.createData()
+    q_stand = scene.params["q_stand"]
+    d.qpos[: scene.robot.nq] = to_mujoco(q_stand, np.zeros(scene.robot.nv))[0]
+    mujoco.mj_forward(m, d)
+    nq, nv = scene.robot.nq, scene.robot.nv
+    for _ in range(int(3.0 / m.opt.timestep)):
+        q, v = from_mujoco(d.qpos[:nq], d.qvel[:nv])
+        d.ctrl[:] = standing_torques(scene, pd, q, v)
+        mujoco.mj_step(m, d)
+    q, v = from_mujoco(d.qpos[:nq], d.qvel[:nv])
+    tilt = np.arccos(pin.Quaternion(q[3:7]).toRotationMatrix()[2, 2])
+    assert abs(q[2] - q_stand[2]) < 0.005  # base height [m]
+    assert np.linalg.norm(q[:2] - q_stand[:2]) < 0.01  # base drift [m]
+    assert tilt < 0.02  # [rad]
+    assert np.max(np.abs(q[7:] - q_stand[7:])) < 0.03  # [rad]
+    # the feet carry the weight: the sole touch sensors sum to m g
+    weight = scene.params["robot_mass_kg"] * 9.81
+    touch = sum(d.sensor(f"{s}_sole_touch").data[0] for s in ("left", "right"))
+    assert touch == pytest.approx(weight, rel=0.05)
+    # the table was not touched
+    np.testing.assert_allclose(d.qpos[nq:], 0.0, atol=1e-6)
