@@ -352,8 +352,9 @@ def build_panda(
 
     Returns:
         The scene: ``robot`` (7 DoF, peg included), ``mj_model``, frames / sites for the roles
-        ``hand``, ``tcp``, ``peg_tip``, ``wrist_ft`` (plus the site ``hole``), the object
-        ``hole_base`` (mocap body) and every chosen parameter in ``params``, including
+        ``hand``, ``tcp``, ``peg_tip``, ``wrist_ft`` (plus the site ``hole``), no free objects
+        (the hole base is the mocap body ``params["hole_body"]``) and every chosen parameter
+        in ``params``, including
         ``q_above_hole_rad``: joint angles [rad] with the peg tip 50 mm above the hole
         entrance, peg aligned with the hole (hand down).
 
@@ -499,6 +500,7 @@ def build_panda(
         else dict.fromkeys(JOINT_NAMES, 0.0),
         "plant_damping_nms": damping if plant_friction else dict.fromkeys(JOINT_NAMES, 0.0),
         "armature_kgm2": 0.0,
+        "hole_body": "hole_base",  # mocap body: move the hole with data.mocap_pos / mocap_quat
         "ft_sensor_site": "wrist_ft" if peg is not None else None,
         "ft_force_sensor": "wrist_force" if peg is not None else None,
         "ft_torque_sensor": "wrist_torque" if peg is not None else None,
@@ -510,7 +512,7 @@ def build_panda(
         joint_names=list(JOINT_NAMES),
         frames=frames,
         sites=sites,
-        objects={"hole_base": "hole_base"},
+        objects={},  # the hole base is static (mocap), not a free object
         params=params,
     )
     if peg is not None:  # a start posture: peg tip 50 mm above the entrance, aligned

@@ -330,3 +330,37 @@ def test_bad_values_are_rejected():
     assert "panda_finger_joint1" in str(info.value)
     with pytest.raises(InvalidInput, match="no IK solution"):
         solve_peg_tip_ik(build_panda(), np.array([2.0, 0.0, 0.0]))
+
+
+def test_plant_bridge_runs_the_scene(scene):
+    """The scene plugs into MujocoPlant: joints map by name, wrist sensors are read."""
+    from wbc.plant import MujocoPlant
+
+    plant = MujocoPlant(scene, control_period=0.002)
+    q0 = np.asarray(scene.params["q_above_hole_rad"])
+    plant.reset(q0, np.zeros(7))
+    model, pdata = scene.robot.model, scene.robot.model.createData()
+    for _ in range(250):
+        state = plant.read()
+        plant.apply(pin.computeGeneralizedGravity(model, pdata, state.q))
+        plant.step()
+    state = plant.read()
+    assert state.t == pytest.approx(0.5)
+    np.testing.assert_allclose(state.q, q0, atol=1e-9)
+    weight_n = scene.params["peg_mass_kg"] * GRAVITY
+    np.testing.assert_allclose(state.sensors["wrist_force"], [0, 0, -weight_n], atol=1e-6)
+    hole = np.asarray(scene.params["hole_position_m"])
+    np.testing.assert_allclose(plant.site_position("peg_tip"), hole + [0, 0, 0.05], atol=1e-9)
+
+
+def test_hole_base_is_a_mocap_body_that_moves_the_hole(scene):
+    m, data = scene.mj_model, scene.make_data()
+    body = m.body(scene.params["hole_body"])
+    assert body.mocapid[0] >= 0
+    data.mocap_pos[body.mocapid[0]] += [0.002, -0.001, 0.0]
+    mujoco.mj_forward(m, data)
+    hole = np.asarray(scene.params["hole_position_m"])
+    np.testing.assert_allclose(data.site("hole").xpos, hole + [0.002, -0.001, 0.0], atol=1e-12)
+    wall_centre_m = (scene.params["hole_size_mm"] + scene.params["hole_wall_mm"]) / 2000
+    wall_x_m = data.geom("hole_wall_px").xpos[0] - data.site("hole").xpos[0]
+    assert wall_x_m == pytest.approx(wall_centre_m, abs=1e-12)
