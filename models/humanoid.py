@@ -4,9 +4,10 @@ Robot choice: the Unitree G1 of example-robot-data (``g1_description/urdf/
 g1_29dof_rev_1_0.urdf``). It works with both libraries: 33.34 kg, 29 revolute joints (legs
 6+6, waist 3, arms 7+7), an effort limit on every joint (5 to 139 N·m), and STL meshes that
 MuJoCo loads (kept for display only). Talos (``talos_reduced.urdf``: 90.3 kg, nv = 38) would
-work too but is three times heavier and larger; it is not needed. By default the six wrist joints (effort limits
-of 25, 5, 5 N·m, light links) are locked at 0 in both models, so the controller has
-nq = 7 + 23 = 30, nv = 6 + 23 = 29 (``lock_wrists=False`` keeps them: nq = 36, nv = 35).
+work too but is three times heavier and larger; it is not needed. By default the six wrist
+joints (effort limits of 25, 5, 5 N·m, light links) are locked at 0 in both models, so the
+controller has nq = 7 + 23 = 30, nv = 6 + 23 = 29 (``lock_wrists=False`` keeps them:
+nq = 36, nv = 35).
 
 Controller model: ``RobotModel`` from the URDF with a free-flyer root (``root_joint``), plus
 added operational frames:
