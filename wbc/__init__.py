@@ -4,6 +4,9 @@ Every control tick, tasks and constraints are assembled into one quadratic progr
 and turned into joint torques.
 """
 
+from .contacts import PointContact, SurfaceContact, SurfaceModel
+from .control import PD, TaskController
+from .controller import QpProblem, WholeBodyController
 from .errors import (
     InvalidFrame,
     InvalidInput,
@@ -14,7 +17,10 @@ from .errors import (
     StructureError,
     WbcError,
 )
+from .formulation import Formulation
+from .result import SolveResult
 from .robot import RobotModel
+from .state import Reference, RobotState
 
 __version__ = "0.1.0"
 
@@ -24,7 +30,18 @@ __all__ = [
     "InvalidJoint",
     "InvalidShape",
     "ModelNotFound",
+    "PD",
+    "PointContact",
+    "QpProblem",
+    "Reference",
     "RobotModel",
+    "RobotState",
+    "SolveResult",
+    "SurfaceContact",
+    "SurfaceModel",
+    "TaskController",
+    "WholeBodyController",
+    "Formulation",
     "SolverNotFound",
     "StructureError",
     "WbcError",

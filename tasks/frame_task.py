@@ -1,0 +1,120 @@
+"""Frame pose task: position, orientation or both, with a per-axis mask, world or local axes."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from wbc.errors import InvalidInput, InvalidShape
+from wbc.state import Reference
+
+from .base import MotionTask
+
+__all__ = ["FrameTask"]
+
+
+class FrameTask(MotionTask):
+    """Drive a frame to a target pose ``transform_target_to_world``.
+
+    Rows (6 before masking) are [linear; angular], expressed in world-aligned axes or, with
+    ``local=True``, in the frame's own axes (taken at the current tick). The error is
+    ``e = [p* − p; log3(R* Rᵀ)]`` (world) and the error rate ``ė = v* − J v``; the Jacobian is
+    the frame Jacobian (LOCAL_WORLD_ALIGNED, rotated into local axes if asked), and the drift
+    its classical acceleration at ``q̈ = 0``.
+
+    Args:
+        frame: Pinocchio frame name.
+        mask: 6 booleans (or 0/1) choosing the axes [x, y, z, rx, ry, rz] that are controlled.
+            ``FrameTask.position(...)`` and ``FrameTask.orientation(...)`` are shortcuts.
+        local: express the rows in the frame's axes instead of the world's.
+        (others): see :class:`~wbc.tasks.base.MotionTask`; kp per controlled axis [1/s²].
+    """
+
+    unit = "m|rad"
+
+    def __init__(
+        self, name: str, frame: str, *, mask=(1, 1, 1, 1, 1, 1), local: bool = False, **kwargs
+    ):
+        mask = np.asarray(mask, dtype=bool)
+        if mask.shape != (6,):
+            raise InvalidShape(f"task {name!r} mask", mask.shape, (6,))
+        if not mask.any():
+            raise InvalidInput(f"task {name!r}: the mask selects no axis")
+        self.mask = mask
+        self.rows = np.flatnonzero(mask)
+        super().__init__(name, int(mask.sum()), **kwargs)
+        self.frame = frame
+        self.local = bool(local)
+        self.target = pin.SE3.Identity()
+        self.target_velocity = np.zeros(6)  #: [m/s; rad/s] world-aligned
+        self.target_acceleration = np.zeros(6)  #: [m/s²; rad/s²] world-aligned
+        if mask[:3].all() and not mask[3:].any():
+            self.unit = "m"
+        elif mask[3:].all() and not mask[:3].any():
+            self.unit = "rad"
+
+    @classmethod
+    def position(cls, name: str, frame: str, **kwargs) -> FrameTask:
+        """Position-only task (3 rows)."""
+        return cls(name, frame, mask=(1, 1, 1, 0, 0, 0), **kwargs)
+
+    @classmethod
+    def orientation(cls, name: str, frame: str, **kwargs) -> FrameTask:
+        """Orientation-only task (3 rows)."""
+        return cls(name, frame, mask=(0, 0, 0, 1, 1, 1), **kwargs)
+
+    def set_target(
+        self, transform_target_to_world: pin.SE3, velocity=None, acceleration=None
+    ) -> None:
+        """Set the target pose, and optionally its twist / acceleration (6,) world-aligned."""
+        if not isinstance(transform_target_to_world, pin.SE3):
+            raise InvalidInput(f"task {self.name!r}: target must be a pinocchio.SE3")
+        self.target = transform_target_to_world.copy()
+        self.target_velocity = self._vec6(velocity, "velocity")
+        self.target_acceleration = self._vec6(acceleration, "acceleration")
+        self._new_target()
+
+    def set_position_target(self, position, velocity=None, acceleration=None) -> None:
+        """Set only the target position (3,) [m] (orientation target unchanged)."""
+        p = np.asarray(position, dtype=float)
+        if p.shape != (3,) or not np.all(np.isfinite(p)):
+            raise InvalidInput(f"task {self.name!r}: position must be 3 finite numbers, got {p}")
+        target = self.target.copy()
+        target.translation = p
+        v6 = np.zeros(6) if velocity is None else np.r_[np.asarray(velocity, float), 0, 0, 0]
+        a6 = (
+            np.zeros(6) if acceleration is None else np.r_[np.asarray(acceleration, float), 0, 0, 0]
+        )
+        self.set_target(target, v6, a6)
+
+    def _vec6(self, value, what):
+        if value is None:
+            return np.zeros(6)
+        arr = np.asarray(value, dtype=float)
+        if arr.shape != (6,) or not np.all(np.isfinite(arr)):
+            raise InvalidInput(
+                f"task {self.name!r}: target {what} must be 6 finite numbers, got {arr}"
+            )
+        return arr
+
+    def compute(self, state) -> None:
+        J6 = state.jacobian(self.frame, Reference.LOCAL_WORLD_ALIGNED)
+        a6 = state.drift(self.frame, Reference.LOCAL_WORLD_ALIGNED)
+        pose = state.placement(self.frame)
+        e6 = np.empty(6)
+        e6[:3] = self.target.translation - pose.translation
+        e6[3:] = pin.log3(self.target.rotation @ pose.rotation.T)
+        ed6 = self.target_velocity - J6 @ state.v
+        ff6 = self.target_acceleration
+        if self.local:
+            R = pose.rotation
+            rot = np.zeros((6, 6))
+            rot[:3, :3] = rot[3:, 3:] = R.T
+            J6, a6, e6, ed6, ff6 = rot @ J6, rot @ a6, rot @ e6, rot @ ed6, rot @ ff6
+        r = self.rows
+        self.J = J6[r]
+        self.drift = a6[r]
+        self.error = e6[r]
+        self.error_rate = ed6[r]
+        self.acceleration_ff = ff6[r]
+        self.velocity_ff = self.target_velocity[r] if not self.local else (ed6 + J6 @ state.v)[r]

@@ -1,0 +1,127 @@
+"""Hybrid force-position task: position-controlled and force-controlled axes in a task frame."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from wbc.control import as_gain
+from wbc.errors import InvalidInput, InvalidShape
+from wbc.pid import ClippedIntegral
+
+from .cartesian_impedance_task import CartesianImpedanceTask
+
+__all__ = ["HybridForcePositionTask"]
+
+
+class HybridForcePositionTask(CartesianImpedanceTask):
+    """Per-axis selection in a task frame ``R_task`` (world from task axes).
+
+    With the selection ``S = diag(position_axes)`` in task axes, the commanded wrench is
+
+    .. math::
+        F_{task} = S\\,F_{imp}(e_{task}, ė_{task})
+                 + (I − S)\\,\\big(f^* + k_f (f^* − f_{meas}) + k_{fi} ∫(f^* − f_{meas}) − d_f ẋ_{task}\\big)
+
+    where ``f_meas`` is the measured wrench **the robot applies on the environment** (from a
+    wrist force-torque sensor) in task axes. The world wrench ``F = blkdiag(R, R) F_task`` is
+    realised as in :class:`CartesianImpedanceTask`: ``J q̈ = Λ⁻¹ F``.
+
+    Args:
+        frame: the controlled frame (e.g. the peg tip).
+        position_axes: 6 booleans [x, y, z, rx, ry, rz] in task axes; False = force controlled.
+        force_gain: k_f [-] (force-error gain on the force axes).
+        force_integral_gain: k_fi [1/s].
+        force_damping: d_f (6,) or scalar [N·s/m; N·m·s/rad] on the force axes.
+        force_integral_limit: bound of ∫(f* − f_meas) [N·s].
+        (others): see :class:`CartesianImpedanceTask` (6-D, no mask).
+    """
+
+    unit = "m|rad|N"
+
+    def __init__(
+        self,
+        name: str,
+        frame: str,
+        *,
+        position_axes=(1, 1, 1, 1, 1, 1),
+        force_gain=0.5,
+        force_integral_gain=2.0,
+        force_damping=30.0,
+        force_integral_limit=5.0,
+        **kwargs,
+    ):
+        if "mask" in kwargs:
+            raise InvalidInput(
+                f"task {name!r}: a hybrid task is 6-D; select axes with position_axes"
+            )
+        super().__init__(name, frame, **kwargs)
+        self.task_rotation = np.eye(3)
+        self.set_position_axes(position_axes)
+        self.force_gain = as_gain(force_gain, 6, "force_gain")
+        self.force_integral_gain = as_gain(force_integral_gain, 6, "force_integral_gain")
+        self.force_damping = as_gain(force_damping, 6, "force_damping")
+        self._force_integral = ClippedIntegral(6, force_integral_limit)
+        self.force_target = np.zeros(6)
+        self.measured = np.zeros(6)
+
+    def set_position_axes(self, position_axes) -> None:
+        sel = np.asarray(position_axes, dtype=bool)
+        if sel.shape != (6,):
+            raise InvalidShape(f"task {self.name!r} position_axes", sel.shape, (6,))
+        self.selection = sel.astype(float)
+
+    def set_task_rotation(self, rotation_task_to_world) -> None:
+        R = np.asarray(rotation_task_to_world, dtype=float)
+        if R.shape != (3, 3) or not np.allclose(R.T @ R, np.eye(3), atol=1e-6):
+            raise InvalidInput(f"task {self.name!r}: task rotation must be a 3x3 rotation matrix")
+        self.task_rotation = R
+
+    def set_force_target(self, wrench_task) -> None:
+        """Desired wrench the robot applies on the environment (6,) [N; N·m], task axes."""
+        w = np.asarray(wrench_task, dtype=float)
+        if w.shape != (6,) or not np.all(np.isfinite(w)):
+            raise InvalidInput(
+                f"task {self.name!r}: force target must be 6 finite numbers, got {w}"
+            )
+        self.force_target = w
+
+    def set_measured_wrench(self, wrench_world) -> None:
+        """Measured wrench the robot applies on the environment (6,), world axes [N; N·m]."""
+        w = np.asarray(wrench_world, dtype=float)
+        if w.shape != (6,) or not np.all(np.isfinite(w)):
+            raise InvalidInput(
+                f"task {self.name!r}: measured wrench must be 6 finite numbers, got {w}"
+            )
+        self.measured = w
+
+    def _new_target(self) -> None:
+        super()._new_target()
+        if hasattr(self, "_force_integral"):
+            self._force_integral.reset()
+
+    def _rotation6(self) -> np.ndarray:
+        Rt = np.zeros((6, 6))
+        Rt[:3, :3] = Rt[3:, 3:] = self.task_rotation
+        return Rt
+
+    def _set_law_inertia(self, Lambda: np.ndarray) -> None:
+        Rt = self._rotation6()  # the law works in task axes
+        self.impedance.set_inertia(Rt.T @ Lambda @ Rt)
+
+    def wrench_command(self, t: float) -> np.ndarray:
+        Rt = self._rotation6()
+        e_task = Rt.T @ self.error
+        ed_task = Rt.T @ self.error_rate
+        f_meas = Rt.T @ self.measured
+        xdot_task = Rt.T @ (-self.error_rate + self.target_velocity)
+        F_pos = self.impedance(t, e_task, ed_task)
+        f_err = self.force_target - f_meas
+        f_int = self._force_integral.update(t, f_err * (1.0 - self.selection))
+        F_force = (
+            self.force_target
+            + self.force_gain * f_err
+            + self.force_integral_gain * f_int
+            - self.force_damping * xdot_task
+        )
+        S = self.selection
+        return Rt @ (S * F_pos + (1.0 - S) * F_force)

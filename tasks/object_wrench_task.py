@@ -1,0 +1,80 @@
+"""Object wrench through the grasp matrix: point contacts together produce a desired wrench."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from wbc.contacts import PointContact
+from wbc.errors import InvalidInput, StructureError
+from wbc.grasp import grasp_matrix
+
+from .base import ForceTask
+
+__all__ = ["ObjectWrenchTask"]
+
+
+class ObjectWrenchTask(ForceTask):
+    """``−G λ_contacts = w*``: the wrench on the object [N; N·m] about its centre, world axes.
+
+    The contact points are the contact frames' origins this tick; the object centre is set by
+    :meth:`set_object_center` (from the object-pose estimate). The target wrench usually comes
+    from an object-level controller plus gravity compensation, e.g.
+    ``w* = [m (a* − g); I α*]``.
+
+    Args:
+        contacts: names of the point contacts on the object.
+        mask: 6 booleans choosing the wrench rows [fx, fy, fz, τx, τy, τz].
+    """
+
+    unit = "N|N·m"
+
+    def __init__(self, name: str, contacts: Sequence[str], *, mask=(1, 1, 1, 1, 1, 1), weight=1.0):
+        mask = np.asarray(mask, dtype=bool)
+        if mask.shape != (6,) or not mask.any():
+            raise InvalidInput(f"task {name!r}: mask must be 6 booleans with at least one set")
+        if len(contacts) < 1:
+            raise InvalidInput(f"task {name!r}: needs at least one contact")
+        self.rows = np.flatnonzero(mask)
+        super().__init__(name, len(self.rows), weight=weight)
+        self.contact_names = list(contacts)
+        self.center = np.zeros(3)
+        self.target = np.zeros(6)
+
+    def set_object_center(self, center) -> None:
+        c = np.asarray(center, dtype=float)
+        if c.shape != (3,) or not np.all(np.isfinite(c)):
+            raise InvalidInput(
+                f"task {self.name!r}: object centre must be 3 finite numbers, got {c}"
+            )
+        self.center = c
+
+    def set_target(self, wrench) -> None:
+        """Desired wrench on the object (6,) [N; N·m] about its centre, world axes."""
+        w = np.asarray(wrench, dtype=float)
+        if w.shape != (6,) or not np.all(np.isfinite(w)):
+            raise InvalidInput(f"task {self.name!r}: wrench must be 6 finite numbers, got {w}")
+        self.target = w
+
+    def check(self, layout) -> None:
+        names = {c.name: c for c in layout.contacts}
+        for n in self.contact_names:
+            layout.force_slice(n)
+            if not isinstance(names[n], PointContact):
+                raise StructureError(f"task {self.name!r}: contact {n!r} is not a PointContact")
+
+    def grasp_matrix(self, state) -> np.ndarray:
+        """``G (6, 3n)`` of the listed contacts at this tick."""
+        layout_contacts = self.contact_names
+        points = np.array([state.position(self._frames[n]) for n in layout_contacts])
+        return grasp_matrix(points, self.center)
+
+    def compute_force_rows(self, ctx):
+        layout = ctx.layout
+        self._frames = {c.name: c.frame for c in layout.contacts}
+        G = self.grasp_matrix(ctx.state)
+        A = np.zeros((6, layout.n_forces))
+        for i, n in enumerate(self.contact_names):  # one block per contact
+            A[:, layout.force_slice_in_lambda(n)] = -G[:, 3 * i : 3 * i + 3]
+        return A[self.rows], self.target[self.rows]

@@ -1,0 +1,40 @@
+"""Constraint base class: rows ``E x = e`` and ``l <= C x <= u`` on the decision vector."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..formulation import Layout, TickContext
+
+__all__ = ["Constraint"]
+
+
+class Constraint:
+    """A constraint fills equality and inequality rows in preallocated blocks.
+
+    Subclasses give their row counts for a layout (fixed while the structure is unchanged) and
+    fill them each tick. The blocks passed to :meth:`fill` are zeroed views into the QP arrays:
+    ``E (n_eq, nx)``, ``e (n_eq,)``, ``C (n_in, nx)``, ``lower (n_in,)``, ``upper (n_in,)``.
+    """
+
+    name = "constraint"
+
+    def n_eq(self, layout: Layout) -> int:
+        return 0
+
+    def n_in(self, layout: Layout) -> int:
+        return 0
+
+    def fill(
+        self,
+        ctx: TickContext,
+        E: np.ndarray,
+        e: np.ndarray,
+        C: np.ndarray,
+        lower: np.ndarray,
+        upper: np.ndarray,
+    ) -> None:
+        raise NotImplementedError
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}()"

@@ -1,0 +1,208 @@
+"""QP back-ends: a persistent, warm-started proxsuite solver and the generic qpsolvers one.
+
+Both solve
+
+.. math:: \\min_x ½ xᵀ H x + gᵀ x \\quad s.t. \\quad E x = e, \\; l \\le C x \\le u
+
+and return a :class:`QpSolution`. The solution's constraint violation is checked after every
+solve, whatever the back-end says, so an infeasible problem is always reported as not found.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import proxsuite
+
+from .errors import InvalidInput, SolverNotFound
+
+__all__ = [
+    "QpSolution",
+    "QpSolver",
+    "ProxsuiteSolver",
+    "QpsolversSolver",
+    "make_solver",
+    "SOLVER_NAMES",
+]
+
+
+@dataclass
+class QpSolution:
+    """Result of one QP solve.
+
+    Attributes:
+        found: a solution that satisfies the constraints within ``tolerance``.
+        x: the solution (n,), or ``None`` when not found.
+        status: the back-end's status word, or why the solution was rejected.
+        solve_time: wall time of the solve call [s].
+        iterations: back-end iterations (0 when unknown).
+        violation: max constraint violation of x (``inf`` without x).
+    """
+
+    found: bool
+    x: np.ndarray | None
+    status: str
+    solve_time: float
+    iterations: int = 0
+    violation: float = float("inf")
+
+
+def constraint_violation(x, E, e, C, lower, upper) -> float:
+    """Largest violation of ``E x = e`` and ``lower <= C x <= upper`` at x."""
+    worst = 0.0
+    if E.shape[0]:
+        worst = float(np.max(np.abs(E @ x - e)))
+    if C.shape[0]:
+        Cx = C @ x
+        worst = max(worst, float(np.max(lower - Cx)), float(np.max(Cx - upper)))
+    return worst
+
+
+class QpSolver:
+    """Interface: ``solve(H, g, E, e, C, lower, upper) -> QpSolution``."""
+
+    name = "base"
+
+    def __init__(self, tolerance: float = 1e-6):
+        self.tolerance = float(tolerance)
+
+    def solve(self, H, g, E, e, C, lower, upper) -> QpSolution:
+        raise NotImplementedError
+
+    def _check(self, x, E, e, C, lower, upper, status, solve_time, iterations) -> QpSolution:
+        if x is None or not np.all(np.isfinite(x)):
+            return QpSolution(False, None, f"{status} (no finite solution)", solve_time, iterations)
+        viol = constraint_violation(x, E, e, C, lower, upper)
+        if viol > self.tolerance:
+            return QpSolution(
+                False,
+                None,
+                f"{status} but constraints violated by {viol:.3g}",
+                solve_time,
+                iterations,
+                viol,
+            )
+        return QpSolution(True, x, status, solve_time, iterations, viol)
+
+
+class ProxsuiteSolver(QpSolver):
+    """proxsuite's dense ProxQP, built once per problem size and warm-started.
+
+    The solver object is rebuilt only when the numbers of variables or constraints change;
+    otherwise each tick is ``update`` + ``solve`` starting from the previous solution.
+
+    Args:
+        eps_abs: absolute tolerance of proxsuite.
+        max_iter: iteration limit.
+        tolerance: accepted constraint violation of the returned solution.
+    """
+
+    name = "proxsuite"
+
+    def __init__(self, *, eps_abs: float = 1e-9, max_iter: int = 1000, tolerance: float = 1e-6):
+        super().__init__(tolerance)
+        self.eps_abs = float(eps_abs)
+        self.max_iter = int(max_iter)
+        self._qp = None
+        self._dims: tuple[int, int, int] | None = None
+        self.n_builds = 0
+
+    def reset(self) -> None:
+        """Forget the solver object (the next solve builds a new one)."""
+        self._qp = None
+        self._dims = None
+
+    def solve(self, H, g, E, e, C, lower, upper) -> QpSolution:
+        dims = (H.shape[0], E.shape[0], C.shape[0])
+        if np.any(lower > upper):
+            i = int(np.argmax(lower - upper))
+            return QpSolution(
+                False,
+                None,
+                f"empty bounds: row {i} has lower {lower[i]:.6g} > upper {upper[i]:.6g}",
+                0.0,
+            )
+        t0 = time.perf_counter()
+        Eo = E if dims[1] else None
+        eo = e if dims[1] else None
+        Co = C if dims[2] else None
+        lo = lower if dims[2] else None
+        uo = upper if dims[2] else None
+        if self._qp is None or dims != self._dims:
+            qp = proxsuite.proxqp.dense.QP(*dims)
+            qp.settings.eps_abs = self.eps_abs
+            qp.settings.eps_rel = 0.0
+            qp.settings.max_iter = self.max_iter
+            qp.settings.verbose = False
+            qp.init(H, g, Eo, eo, Co, lo, uo)
+            qp.solve()
+            # warm start only once a previous result exists (proxsuite 0.8 crashes otherwise)
+            qp.settings.initial_guess = (
+                proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+            )
+            self._qp, self._dims = qp, dims
+            self.n_builds += 1
+        else:
+            self._qp.update(H, g, Eo, eo, Co, lo, uo)
+            self._qp.solve()
+        elapsed = time.perf_counter() - t0
+        info = self._qp.results.info
+        status = str(info.status).split(".")[-1]
+        if info.status != proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED:
+            self.reset()  # do not warm start from a failed solve
+            return QpSolution(False, None, status, elapsed, int(info.iter))
+        x = self._qp.results.x.copy()
+        return self._check(x, E, e, C, lower, upper, status, elapsed, int(info.iter))
+
+
+class QpsolversSolver(QpSolver):
+    """Any solver installed for ``qpsolvers``, chosen by name (daqp, quadprog, osqp, ...)."""
+
+    def __init__(self, name: str, *, tolerance: float = 1e-6, **options):
+        import qpsolvers
+
+        if name not in qpsolvers.available_solvers:
+            raise SolverNotFound(
+                f"qpsolvers solver {name!r} is not installed; installed: "
+                f"{sorted(qpsolvers.available_solvers)}; install more with e.g. "
+                f"pip install qpsolvers[{name}] (or the solver's own package)"
+            )
+        super().__init__(tolerance)
+        self.name = name
+        self.options = options
+
+    def solve(self, H, g, E, e, C, lower, upper) -> QpSolution:
+        import qpsolvers
+
+        if np.any(lower > upper):
+            i = int(np.argmax(lower - upper))
+            return QpSolution(False, None, f"empty bounds: row {i}", 0.0)
+        up = np.isfinite(upper)
+        lo = np.isfinite(lower)
+        G = np.vstack((C[up], -C[lo])) if C.shape[0] else None
+        h = np.concatenate((upper[up], -lower[lo])) if C.shape[0] else None
+        if G is not None and G.shape[0] == 0:
+            G, h = None, None
+        problem = qpsolvers.Problem(
+            H, g, G, h, E if E.shape[0] else None, e if E.shape[0] else None
+        )
+        t0 = time.perf_counter()
+        sol = qpsolvers.solve_problem(problem, solver=self.name, **self.options)
+        elapsed = time.perf_counter() - t0
+        status = "solved" if sol.found else "not solved"
+        return self._check(sol.x if sol.found else None, E, e, C, lower, upper, status, elapsed, 0)
+
+
+#: names accepted by :func:`make_solver` besides the qpsolvers back-ends
+SOLVER_NAMES = ("proxsuite",)
+
+
+def make_solver(name: str = "proxsuite", **options) -> QpSolver:
+    """A solver by name: ``"proxsuite"`` (persistent dense ProxQP) or any qpsolvers back-end."""
+    if not isinstance(name, str):
+        raise InvalidInput(f"solver name must be a string, got {name!r}")
+    if name == "proxsuite":
+        return ProxsuiteSolver(**options)
+    return QpsolversSolver(name, **options)
