@@ -10,9 +10,9 @@ Both models come from the same installed description (``robot-properties-fingers
   :class:`mujoco.MjSpec`: table plane at z = 0, arena boundary, torque motors, fingertip
   collision capsules and sensors, the free object.
 
-The boundary wall collides with the object only: at the home configuration the convex hulls
-of the middle and lower links (fatter than the links) reach over the wall's top edge at
-z = 0.173 m, r = 0.197 m, which the real fingers clear.
+The arena wall (``high_table_boundary.stl``, visual) collides through 48 boxes that follow
+its inner profile: vertical at r = 0.195 m up to z = 0.035 m, then a cone out to r = 0.278 m
+at the top, z = 0.175 m. It stops the object and the fingers (lower links that reach out).
 
 Fingertip model. The tip frame ``finger_tip_link_*`` is the centre of the hemispherical tip
 (radius 10 mm, measured on ``tip_sim.stl``). Its collision shape is a capsule of radius
@@ -65,6 +65,8 @@ _TIP_CAPSULE_HALF_LENGTH_M = 0.00575  # capsule axis from the tip centre 11.5 mm
 _TIP_SITE_RADIUS_M = 0.012
 _ARENA_RADIUS_M = 0.195
 _BOUNDARY_HEIGHT_M = 0.175
+#: inner profile of the wall (r [m], z [m]): vertical, then a cone to the top
+_BOUNDARY_PROFILE_M = ((0.195, 0.0), (0.195, 0.035), (0.278, 0.175))
 _BOUNDARY_SEGMENTS = 24
 _TIP_FORCE_FULL_SCALE_N = 5.0
 _TIP_FORCE_NO_CONTACT = 0.05
@@ -91,6 +93,36 @@ def _box_inertia(half: np.ndarray, mass: float) -> np.ndarray:
     """Diagonal inertia [kg m^2] of a uniform box with half sizes ``half`` [m]."""
     a2 = (2 * half) ** 2
     return mass / 12.0 * np.array([a2[1] + a2[2], a2[0] + a2[2], a2[0] + a2[1]])
+
+
+def _boundary_boxes() -> list[tuple[str, list[float], list[float], list[float]]]:
+    """Collision boxes of the arena wall: (name, half sizes [m], position [m], quat wxyz).
+
+    The wall of ``high_table_boundary.stl`` is vertical at r = 0.195 m up to about
+    z = 0.035 m, then flares out to r = 0.278 m at its top (z = 0.175 m). Each of the
+    ``_BOUNDARY_SEGMENTS`` sectors gets a vertical box and a box tilted along that cone.
+    """
+    t = 0.02  # wall thickness [m]
+    (r0, z0), (r1, z1), (r2, z2) = _BOUNDARY_PROFILE_M
+    tilt = np.arctan2(r2 - r1, z2 - z1)  # from vertical [rad]
+    length = np.hypot(r2 - r1, z2 - z1)
+    half_angle = np.pi / _BOUNDARY_SEGMENTS
+    boxes = []
+    for k in range(_BOUNDARY_SEGMENTS):
+        phi = 2 * np.pi * k / _BOUNDARY_SEGMENTS
+        radial = np.array([np.cos(phi), np.sin(phi), 0.0])
+        q_phi = np.array([np.cos(phi / 2), 0, 0, np.sin(phi / 2)])
+        low_centre = (r0 + t / 2) * radial + [0, 0, (z1 - z0) / 2]
+        low_size = [t / 2, (r0 + t) * np.tan(half_angle) + 1e-3, (z1 - z0) / 2]
+        boxes.append((f"boundary{k}_low", low_size, low_centre.tolist(), q_phi.tolist()))
+        normal = np.cos(tilt) * radial + [0, 0, -np.sin(tilt)]
+        mid = (r1 + r2) / 2 * radial + [0, 0, (z1 + z2) / 2]
+        q_tilt = np.array([np.cos(tilt / 2), 0, np.sin(tilt / 2), 0])
+        quat = np.empty(4)
+        mujoco.mju_mulQuat(quat, q_phi, q_tilt)
+        up_size = [t / 2, (r2 + t) * np.tan(half_angle) + 1e-3, length / 2]
+        boxes.append((f"boundary{k}_up", up_size, (mid + normal * t / 2).tolist(), quat.tolist()))
+    return boxes
 
 
 def build_trifinger(
@@ -225,22 +257,18 @@ def build_trifinger(
             group=1,
             rgba=[0.95, 0.95, 0.95, 0.35],
         )
-        thickness = 0.02
-        radius = _ARENA_RADIUS_M + thickness / 2
-        half_width = radius * np.tan(np.pi / _BOUNDARY_SEGMENTS) + 1e-3
-        for k in range(_BOUNDARY_SEGMENTS):
-            phi = 2 * np.pi * k / _BOUNDARY_SEGMENTS
+        for name, size, pos, quat in _boundary_boxes():
             world.add_geom(
-                name=f"boundary{k}",
+                name=name,
                 type=mujoco.mjtGeom.mjGEOM_BOX,
-                size=[thickness / 2, half_width, _BOUNDARY_HEIGHT_M / 2],
-                pos=[radius * np.cos(phi), radius * np.sin(phi), _BOUNDARY_HEIGHT_M / 2],
-                quat=[np.cos(phi / 2), 0, 0, np.sin(phi / 2)],
+                size=size,
+                pos=pos,
+                quat=quat,
                 friction=[table_friction, 0.005, 0.0001],
                 rgba=[0.95, 0.95, 0.95, 0.0],
                 group=3,
-                contype=2,  # the wall stops the object only (see the module docstring)
-                conaffinity=2,
+                contype=1,
+                conaffinity=1,
             )
 
     params: dict = {
@@ -254,8 +282,10 @@ def build_trifinger(
         "object_table_friction": max(object_friction, table_friction),
         "arena_radius_m": _ARENA_RADIUS_M,
         "boundary_height_m": _BOUNDARY_HEIGHT_M if boundary else 0.0,
+        "boundary_profile_r_z_m": _BOUNDARY_PROFILE_M if boundary else (),
         "table_height_m": 0.0,
-        "contact_solref_default": (0.02, 1.0),
+        "contact_solref_timeconst_s_dampratio": (0.02, 1.0),  # MuJoCo defaults
+        "contact_solimp_default": (0.9, 0.95, 0.001, 0.5, 2.0),
         "friction_cone": "elliptic",
         "impratio": 10.0,
         "integrator": "implicitfast",
@@ -305,8 +335,8 @@ def build_trifinger(
         body.add_site(name=object, size=[0.005, 0, 0], rgba=[0, 0, 1, 1], group=4)
         objects["object"] = object
         params[f"{object}_mass_kg"] = mass
-        params[f"{object}_size_m"] = tuple(2 * half_arr)
-        params[f"{object}_inertia_kgm2"] = tuple(inertia)
+        params[f"{object}_size_m"] = tuple(float(x) for x in 2 * half_arr)
+        params[f"{object}_inertia_kgm2"] = tuple(float(x) for x in inertia)
 
     mj_model = spec.compile()
     for name in robot.joint_names:

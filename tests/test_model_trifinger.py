@@ -188,3 +188,28 @@ def test_cube_rests_and_a_fingertip_pushes_it(scene):
     assert abs(position[1]) < 0.005 and position[2] == pytest.approx(0.0325, abs=1e-3)
     # sliding needs about mu m g = 0.5 * 0.094 * 9.81 = 0.46 N
     assert 0.3 < max_push_N < 2.0
+
+
+@pytest.mark.parametrize("direction_deg", [0.0, 100.0, 217.0])
+def test_arena_wall_stops_the_cube(scene, direction_deg):
+    """Thrown outward at 1 m/s from r = 0.1 m, the cube hits the wall at r = 0.195 m."""
+    plant = MujocoPlant(scene)
+    plant.reset(HOME_CONFIGURATION)
+    phi = np.radians(direction_deg)
+    radial = np.array([np.cos(phi), np.sin(phi), 0.0])
+    plant.set_object_pose(
+        "object", 0.1 * radial + [0, 0, 0.0325], [1.0, 0, 0, 0], linear_velocity=1.0 * radial
+    )
+    corners = 0.0325 * np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).reshape(3, -1).T
+    reach = 0.0  # largest distance of a low cube corner (z < 0.03 m) from the arena axis [m]
+    for _ in range(300):
+        plant.step()
+        position, quat = plant.object_pose("object")
+        rotation = pin.Quaternion(quat[0], *quat[1:]).toRotationMatrix()
+        points = position + corners @ rotation.T
+        low = points[points[:, 2] < 0.03]  # the top corners may reach into the flared part
+        reach = max(reach, float(np.linalg.norm(low[:, :2], axis=1).max()))
+    # the low wall is a 24-sided polygon: its inner face lies in [0.195, 0.195 / cos 7.5 deg]
+    assert 0.19 < reach < 0.195 / np.cos(np.pi / 24) + 0.002
+    # it would have slid to r = 0.1 + 1^2 / (2 * 0.5 * 9.81) = 0.20 (centre) without the wall
+    assert float(radial @ plant.object_pose("object")[0]) < 0.17

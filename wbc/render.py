@@ -1,9 +1,10 @@
 """Offscreen rendering (PNG frames, MP4 video) and the interactive viewer.
 
-Headless rendering uses EGL: set ``MUJOCO_GL=egl`` **before** mujoco is first imported
-(mujoco picks its GL backend at import time). This module sets it with ``setdefault`` when
-it is imported first, and :class:`Renderer` raises a :class:`~wbc.errors.WbcError` with that
-hint when no GL context can be made.
+Headless rendering uses EGL. mujoco picks its GL backend when it is first imported, from
+``MUJOCO_GL``; this module sets ``MUJOCO_GL=egl`` with ``setdefault`` (effective if it is
+imported first), and when there is no display but mujoco already chose GLFW, :class:`Renderer`
+switches mujoco's offscreen context class to EGL. If no GL context can be made it raises a
+:class:`~wbc.errors.WbcError` that says so.
 
 MP4 needs the optional ``imageio`` + ``imageio-ffmpeg`` packages; without them
 :class:`VideoRecorder` writes numbered PNG frames into a folder instead and says so in
@@ -12,6 +13,7 @@ MP4 needs the optional ``imageio`` + ``imageio-ffmpeg`` packages; without them
 
 from __future__ import annotations
 
+import importlib
 import os
 import struct
 import zlib
@@ -61,6 +63,26 @@ def has_mp4() -> bool:
     return True
 
 
+def _use_egl_when_headless() -> None:
+    """Without a display, replace mujoco's GLFW offscreen context class by the EGL one."""
+    if os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"):
+        return
+    modules = []
+    for name in ("mujoco.rendering.classic.gl_context", "mujoco.gl_context"):
+        try:
+            modules.append(importlib.import_module(name))
+        except ImportError:
+            continue
+    for module in modules:
+        context = getattr(module, "GLContext", None)
+        if context is not None and getattr(context, "__module__", "") == "mujoco.glfw":
+            try:
+                from mujoco.egl import GLContext as EglContext
+            except ImportError:  # no EGL library: the Renderer error below says so
+                return
+            module.GLContext = EglContext
+
+
 class Renderer:
     """Offscreen frames of a MuJoCo model.
 
@@ -84,14 +106,16 @@ class Renderer:
             raise InvalidInput(f"unknown camera {camera!r}; valid cameras: {names} or None")
         self.model = model
         self.camera = camera if camera is not None else -1
+        _use_egl_when_headless()
         try:
             self._renderer = mujoco.Renderer(model, height=height, width=width)
         except ValueError as err:  # size larger than the offscreen buffer
             raise InvalidInput(str(err)) from None
         except Exception as err:  # no GL context
             raise WbcError(
-                f"cannot create an offscreen GL context ({err}); set MUJOCO_GL=egl before "
-                f"mujoco is imported (now MUJOCO_GL={os.environ.get('MUJOCO_GL')!r})"
+                f"cannot create an offscreen GL context ({err}); headless rendering needs EGL "
+                "(MUJOCO_GL=egl set before mujoco is imported, and libEGL with a GPU or "
+                "Mesa driver)"
             ) from err
 
     def render(self, data: mujoco.MjData) -> np.ndarray:
@@ -159,7 +183,7 @@ class VideoRecorder:
 
             with imageio.get_writer(self.output, fps=self.fps, macro_block_size=1) as writer:
                 for frame in self.frames:
-                    writer.append_data(frame)
+                    writer.append_data(frame)  # type: ignore[attr-defined]
         else:
             self.output.mkdir(parents=True, exist_ok=True)
             for k, frame in enumerate(self.frames):
