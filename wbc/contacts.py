@@ -107,6 +107,15 @@ class Contact:
         raise NotImplementedError
 
     @property
+    def n_motion(self) -> int:
+        """Rows of the rigid-contact acceleration constraint."""
+        return self.dim
+
+    def motion_rows(self, state: RobotState) -> tuple[np.ndarray, np.ndarray]:
+        """``(J_m, J̇_m v)`` of the acceleration constraint ``J_m q̈ + J̇_m v = 0``."""
+        return self.jacobian(state), self.drift(state)
+
+    @property
     def n_inequalities(self) -> int:
         raise NotImplementedError
 
@@ -229,6 +238,19 @@ class SurfaceContact(Contact):
                 for sx, sy in ((1, 1), (1, -1), (-1, -1), (-1, 1))
             ]
         )
+
+    @property
+    def n_motion(self) -> int:
+        return 6
+
+    def motion_rows(self, state):
+        """The contact frame's 6-D acceleration is zero. (Zero acceleration at all four corners
+        is inconsistent when the foot has any angular velocity: the centripetal terms
+        ``ω × (ω × r)`` are not a rigid acceleration field.)"""
+        if self.model is SurfaceModel.WRENCH:
+            return self.jacobian(state), self.drift(state)
+        ref = Reference.LOCAL_WORLD_ALIGNED
+        return state.jacobian(self.frame, ref), state.drift(self.frame, ref)
 
     def _corner_offsets_world(self, state) -> np.ndarray:
         return self.corners_local @ state.rotation(self.frame).T  # (4, 3)

@@ -34,7 +34,9 @@ class RobotModel:
     def __init__(self, model: pin.Model, *, name: str = "robot"):
         self.model = model.copy()
         self.name = name
-        self.floating_base = model.njoints > 1 and model.joints[1].shortname() == "JointModelFreeFlyer"
+        self.floating_base = (
+            model.njoints > 1 and model.joints[1].shortname() == "JointModelFreeFlyer"
+        )
         first = 2 if self.floating_base else 1
         names = list(self.model.names)[first:]
         for j in range(first, self.model.njoints):

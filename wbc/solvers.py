@@ -18,6 +18,8 @@ import proxsuite
 
 from .errors import InvalidInput, SolverNotFound
 
+_SOLVED = proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
+
 __all__ = [
     "QpSolution",
     "QpSolver",
@@ -108,6 +110,7 @@ class ProxsuiteSolver(QpSolver):
         self._qp = None
         self._dims: tuple[int, int, int] | None = None
         self.n_builds = 0
+        self.n_cold_retries = 0
 
     def reset(self) -> None:
         """Forget the solver object (the next solve builds a new one)."""
@@ -125,18 +128,31 @@ class ProxsuiteSolver(QpSolver):
                 0.0,
             )
         t0 = time.perf_counter()
-        Eo = E if dims[1] else None
-        eo = e if dims[1] else None
-        Co = C if dims[2] else None
-        lo = lower if dims[2] else None
-        uo = upper if dims[2] else None
-        if self._qp is None or dims != self._dims:
+        args = (
+            H,
+            g,
+            E if dims[1] else None,
+            e if dims[1] else None,
+            C if dims[2] else None,
+            lower if dims[2] else None,
+            upper if dims[2] else None,
+        )
+        warm = self._qp is not None and dims == self._dims
+        if warm:
+            self._qp.update(*args)
+            self._qp.solve()
+            if self._qp.results.info.status != _SOLVED:
+                # a warm start (stale preconditioner and proximal parameters from a different
+                # problem) can end in a false infeasibility: retry once from scratch
+                self.n_cold_retries += 1
+                warm = False
+        if not warm:
             qp = proxsuite.proxqp.dense.QP(*dims)
             qp.settings.eps_abs = self.eps_abs
             qp.settings.eps_rel = 0.0
             qp.settings.max_iter = self.max_iter
             qp.settings.verbose = False
-            qp.init(H, g, Eo, eo, Co, lo, uo)
+            qp.init(*args)
             qp.solve()
             # warm start only once a previous result exists (proxsuite 0.8 crashes otherwise)
             qp.settings.initial_guess = (
@@ -144,13 +160,10 @@ class ProxsuiteSolver(QpSolver):
             )
             self._qp, self._dims = qp, dims
             self.n_builds += 1
-        else:
-            self._qp.update(H, g, Eo, eo, Co, lo, uo)
-            self._qp.solve()
         elapsed = time.perf_counter() - t0
         info = self._qp.results.info
         status = str(info.status).split(".")[-1]
-        if info.status != proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED:
+        if info.status != _SOLVED:
             self.reset()  # do not warm start from a failed solve
             return QpSolution(False, None, status, elapsed, int(info.iter))
         x = self._qp.results.x.copy()

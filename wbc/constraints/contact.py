@@ -21,7 +21,7 @@ class ContactConstraints(Constraint):
     name = "contacts"
 
     def n_eq(self, layout: Layout) -> int:
-        return sum(c.dim for c in layout.contacts if c.rigid)
+        return sum(c.n_motion for c in layout.contacts if c.rigid)
 
     def n_in(self, layout: Layout) -> int:
         if layout.formulation is not Formulation.INVERSE_DYNAMICS:
@@ -38,13 +38,18 @@ class ContactConstraints(Constraint):
         for contact in layout.contacts:
             k = contact.dim
             if contact.rigid:
-                if ID:
+                km = contact.n_motion
+                if ID and km == k:  # same rows as the force Jacobian: reuse them
                     E[row_eq : row_eq + k, :nv] = ctx.contact_jacobian[offset : offset + k]
                     np.negative(ctx.contact_drift[offset : offset + k], out=e[row_eq : row_eq + k])
                 else:
-                    E[row_eq : row_eq + k, :nv] = contact.jacobian(state)
-                    e[row_eq : row_eq + k] = 0.0
-                row_eq += k
+                    Jm, dm = contact.motion_rows(state)
+                    E[row_eq : row_eq + km, :nv] = Jm
+                    if ID:
+                        np.negative(dm, out=e[row_eq : row_eq + km])
+                    else:
+                        e[row_eq : row_eq + km] = 0.0
+                row_eq += km
             if ID:
                 m = contact.n_inequalities
                 s = layout.force_slices[contact.name]
