@@ -6,10 +6,10 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 import pytest
-import wbc.models
-from wbc.models.trifinger import HOME_CONFIGURATION, build_trifinger
 
+import wbc.models
 from wbc.errors import InvalidInput, ModelNotFound
+from wbc.models.trifinger import HOME_CONFIGURATION, build_trifinger
 from wbc.plant import MujocoPlant
 
 
@@ -213,3 +213,42 @@ def test_arena_wall_stops_the_cube(scene, direction_deg):
     assert 0.19 < reach < 0.195 / np.cos(np.pi / 24) + 0.002
     # it would have slid to r = 0.1 + 1^2 / (2 * 0.5 * 9.81) = 0.20 (centre) without the wall
     assert float(radial @ plant.object_pose("object")[0]) < 0.17
+
+
+def test_three_fingertips_grasp_and_lift_the_cube(scene):
+    """Tip impedance (150 N/m) to points 10 mm inside the faces, then 6 cm up: friction lifts."""
+    plant = MujocoPlant(scene)
+    model, data = scene.robot.model, scene.robot.model.createData()
+    fids = _tip_ids(scene)
+    state = plant.reset(HOME_CONFIGURATION)
+    pin.framesForwardKinematics(model, data, state.q)
+    home = np.array([data.oMf[f].translation.copy() for f in fids])
+    directions = home[:, :2] / np.linalg.norm(home[:, :2], axis=1, keepdims=True)
+
+    def on_cube(offset_m: float) -> np.ndarray:  # along each tip's direction, at half height
+        scale = 0.0325 / np.abs(directions).max(axis=1, keepdims=True) + offset_m
+        return np.hstack([directions * scale, np.full((3, 1), 0.0325)])
+
+    pre, squeeze = on_cube(0.03), on_cube(-0.01)
+    lift = np.array([0.0, 0.0, 0.06])
+    for k in range(3500):
+        t = k * plant.control_period
+        if t < 1.0:
+            target = home + min(t / 0.8, 1.0) * (pre - home)
+        elif t < 1.5:
+            target = pre + min((t - 1.0) / 0.4, 1.0) * (squeeze - pre)
+        else:
+            target = squeeze + lift * np.clip((t - 1.7) / 1.5, 0.0, 1.0)
+        pin.computeJointJacobians(model, data, state.q)
+        pin.updateFramePlacements(model, data)
+        tau = pin.computeGeneralizedGravity(model, data, state.q)
+        for i, fid in enumerate(fids):
+            jac = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)[:3]
+            tau += jac.T @ (150.0 * (target[i] - data.oMf[fid].translation) - 3.0 * (jac @ state.v))
+        plant.apply(tau)
+        state = plant.step()
+    position, _ = plant.object_pose("object")
+    assert position[2] > 0.0325 + 0.05  # lifted by more than 5 cm
+    assert np.linalg.norm(position[:2]) < 0.01
+    touch = [state.sensors[f"fingertip{i}_touch"][0] for i in range(3)]
+    assert min(touch) > 0.5, touch

@@ -8,11 +8,11 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 import pytest
-from wbc.models.scene import Scene
-from wbc.models.trifinger import HOME_CONFIGURATION, build_trifinger
 
 from wbc.camera import TRIFINGER_CAMERA, ObjectPoseCamera
 from wbc.errors import InvalidInput, InvalidShape, StructureError, WbcError
+from wbc.models.scene import Scene
+from wbc.models.trifinger import HOME_CONFIGURATION, build_trifinger
 from wbc.plant import MujocoPlant
 from wbc.robot import RobotModel
 
