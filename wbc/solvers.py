@@ -152,6 +152,9 @@ class ProxsuiteSolver(QpSolver):
             qp.settings.eps_rel = 0.0
             qp.settings.max_iter = self.max_iter
             qp.settings.verbose = False
+            # H is positive definite by construction (regularised): the problem can't be
+            # unbounded, so don't let a tiny eigenvalue pass for dual infeasibility
+            qp.settings.eps_dual_inf = 1e-16
             qp.init(*args)
             qp.solve()
             # warm start only once a previous result exists (proxsuite 0.8 crashes otherwise)

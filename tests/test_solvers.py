@@ -1,0 +1,101 @@
+"""QP back-ends agree, detect infeasibility, and fail with helpful messages."""
+
+import numpy as np
+import pytest
+import qpsolvers
+from core_models import panda, panda_q
+
+from wbc import SolverNotFound, WholeBodyController
+from wbc.solvers import ProxsuiteSolver, QpsolversSolver, make_solver
+from wbc.tasks import FrameTask, PostureTask
+
+# exact active-set solvers (osqp is first-order, 1e-3 accurate by default)
+OTHERS = [s for s in ("daqp", "quadprog") if s in qpsolvers.available_solvers]
+
+
+def random_qp(rng, n=12, n_eq=3, n_in=10):
+    """A well-posed QP whose feasible set contains x0."""
+    L = rng.normal(size=(n, n))
+    H = L @ L.T + n * np.eye(n)
+    g = rng.normal(size=n)
+    x0 = rng.normal(size=n)
+    E = rng.normal(size=(n_eq, n))
+    e = E @ x0
+    C = rng.normal(size=(n_in, n))
+    Cx = C @ x0
+    lower = Cx - rng.uniform(0.0, 1.0, n_in)
+    upper = Cx + rng.uniform(0.0, 1.0, n_in)
+    lower[:2] = -np.inf  # one-sided rows
+    return H, g, E, e, C, lower, upper
+
+
+def test_at_least_one_other_backend_is_installed():
+    assert OTHERS, f"no qpsolvers back-end besides proxsuite: {qpsolvers.available_solvers}"
+
+
+@pytest.mark.parametrize("name", OTHERS)
+def test_backends_agree_on_random_qps(name):
+    rng = np.random.default_rng(3)
+    prox = ProxsuiteSolver()
+    other = QpsolversSolver(name)
+    tol = 1e-6
+    for _ in range(20):
+        qp = random_qp(rng)
+        a = prox.solve(*qp)
+        b = other.solve(*qp)
+        assert a.found and b.found, (a.status, b.status)
+        np.testing.assert_allclose(a.x, b.x, atol=tol, rtol=tol)
+
+
+def test_warm_started_proxsuite_matches_cold():
+    rng = np.random.default_rng(4)
+    warm = ProxsuiteSolver()
+    for _ in range(10):
+        qp = random_qp(rng)
+        a = warm.solve(*qp)
+        b = ProxsuiteSolver().solve(*qp)
+        assert a.found and b.found
+        np.testing.assert_allclose(a.x, b.x, atol=1e-7)
+    assert warm.n_builds <= 1 + warm.n_cold_retries  # built once, then updated
+
+
+def test_infeasible_problems_are_reported():
+    n = 3
+    H, g = np.eye(n), np.zeros(n)
+    no_eq = (np.zeros((0, n)), np.zeros(0))
+    C = np.array([[1.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
+    lower = np.array([1.0, -np.inf])
+    upper = np.array([np.inf, 0.0])  # x0 >= 1 and x0 <= 0
+    for solver in [ProxsuiteSolver(), *[QpsolversSolver(s) for s in OTHERS]]:
+        sol = solver.solve(H, g, *no_eq, C, lower, upper)
+        assert not sol.found
+        assert sol.x is None
+    # empty bounds (lower > upper) are caught before the solver runs
+    sol = ProxsuiteSolver().solve(H, g, *no_eq, C[:1], np.array([2.0]), np.array([1.0]))
+    assert not sol.found and "lower 2 > upper 1" in sol.status
+
+
+def test_unknown_solver_lists_installed_ones():
+    with pytest.raises(SolverNotFound, match="installed:.*daqp"):
+        make_solver("not_a_solver")
+    with pytest.raises(SolverNotFound, match="not_a_solver"):
+        WholeBodyController(panda(), solver="not_a_solver")
+
+
+@pytest.mark.parametrize("name", OTHERS[:1])
+def test_controller_backends_give_the_same_torque(name):
+    robot = panda()
+    results = []
+    for solver in ("proxsuite", name):
+        ctrl = WholeBodyController(robot, solver=solver)
+        hand = FrameTask("hand", "panda_hand_tcp", kp=100.0)
+        ctrl.add_task(hand)
+        ctrl.add_task(PostureTask("posture", robot, kp=10.0, weight=1e-2))
+        q = panda_q()
+        ctrl.state.update(q, np.zeros(7))
+        T = ctrl.state.placement("panda_hand_tcp").copy()
+        T.translation += [0.05, -0.05, 0.02]
+        hand.set_target(T)
+        results.append(ctrl.solve(q, np.zeros(7)))
+    assert all(r.found for r in results)
+    np.testing.assert_allclose(results[0].tau, results[1].tau, atol=1e-5)
