@@ -229,9 +229,11 @@ class MujocoPlant:
         if body < 0:
             raise StructureError(f"object {role!r}: body {body_name!r} is not in the MuJoCo model")
         jnt = int(m.body_jntadr[body])
-        if m.body_jntnum[body] != 1 or m.jnt_type[jnt] != _FREE:
-            raise StructureError(f"object {role!r}: body {body_name!r} has no single free joint")
-        return body, int(m.jnt_qposadr[jnt]), int(m.jnt_dofadr[jnt])
+        if m.body_jntnum[body] == 1 and m.jnt_type[jnt] == _FREE:
+            return body, int(m.jnt_qposadr[jnt]), int(m.jnt_dofadr[jnt])
+        # a jointed object (e.g. a table on planar slide/hinge joints): its pose is read from
+        # the body frame; it cannot be placed with set_object_pose (qpos address -1)
+        return body, -1, -1
 
     # ------------------------------------------------------------------ conventions
     @property
@@ -393,6 +395,11 @@ class MujocoPlant:
             angular_velocity: (3,) [rad/s], world frame.
         """
         _, qadr, dadr = self._object(role)
+        if qadr < 0:
+            raise InvalidInput(
+                f"object {role!r} is not a free body (it moves on its own joints): set those "
+                "joints' qpos through plant.data instead of set_object_pose"
+            )
         values = {
             "position": (position, 3),
             "quaternion_wxyz": (quaternion_wxyz, 4),
@@ -422,13 +429,19 @@ class MujocoPlant:
 
     def object_pose(self, role: str) -> tuple[np.ndarray, np.ndarray]:
         """True pose of an object: position (3,) [m] and unit quaternion (4,) wxyz, world frame."""
-        _, qadr, _ = self._object(role)
+        body, qadr, _ = self._object(role)
+        if qadr < 0:
+            return self.data.xpos[body].copy(), self.data.xquat[body].copy()
         quat = self.data.qpos[qadr + 3 : qadr + 7].copy()
         return self.data.qpos[qadr : qadr + 3].copy(), quat / np.linalg.norm(quat)
 
     def object_velocity(self, role: str) -> tuple[np.ndarray, np.ndarray]:
         """True velocity of an object origin: linear (3,) [m/s], angular (3,) [rad/s], world."""
-        _, qadr, dadr = self._object(role)
+        body, qadr, dadr = self._object(role)
+        if qadr < 0:
+            vel = np.empty(6)  # [angular; linear] of the body frame origin, world axes
+            mujoco.mj_objectVelocity(self.model, self.data, mujoco.mjtObj.mjOBJ_XBODY, body, vel, 0)
+            return vel[3:].copy(), vel[:3].copy()
         rotation = np.empty(9)
         quat = self.data.qpos[qadr + 3 : qadr + 7]
         mujoco.mju_quat2Mat(rotation, quat / np.linalg.norm(quat))
