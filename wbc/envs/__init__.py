@@ -1,0 +1,1 @@
+"""Gymnasium environments (optional extra ``wbc[rl]``)."""
