@@ -99,6 +99,7 @@ def test_run_case_report_fields():
     for key in ("update_us", "solve_us", "solver_us", "result_us"):
         assert d[key] > 0, key
     assert (d["nv"], d["nx"], d["levels"]) == (7, 7, 1)
+    assert d["rebuilds"] == 0  # warm-started on every timed tick
     table = bench.format_table({"meta": {}, "cases": {"panda": d}})
     assert table.splitlines()[0].split()[:5] == ["case", "ticks", "median_us", "p95_us", "p99_us"]
     assert table.splitlines()[1].split()[0] == "panda"

@@ -124,6 +124,7 @@ class CaseResult:
     result_us: float  #: median of solve_problem minus the solver time
     found_rate: float
     iterations_median: float  #: proxsuite iterations per tick, summed over levels
+    rebuilds: int  #: solver objects built during the timed ticks (cold restarts, not warm)
     nv: int
     nx: int
     n_eq: int
@@ -373,7 +374,10 @@ def _tick_pass(case: BenchCase, ticks: int, warmup: int) -> dict[str, np.ndarray
     statuses: dict[str, int] = {}
     clock = time.perf_counter
     gc.collect()
+    builds_before = 0
     for k in range(warmup + ticks):
+        if k == warmup:
+            builds_before = _solver_builds(ctrl)
         case.move_targets(loop.t)
         t0 = clock()
         result = ctrl.solve(loop.q, loop.v, loop.t)
@@ -392,7 +396,13 @@ def _tick_pass(case: BenchCase, ticks: int, warmup: int) -> dict[str, np.ndarray
         "iterations": iterations,
         "found": found,
         "statuses": statuses,  # type: ignore[dict-item]
+        "rebuilds": _solver_builds(ctrl) - builds_before,  # type: ignore[dict-item]
     }
+
+
+def _solver_builds(ctrl: WholeBodyController) -> int:
+    """Solver objects built so far (proxsuite: first tick, after a failure, cold retries)."""
+    return sum(int(getattr(s, "n_builds", 0)) for s in ctrl._solvers)
 
 
 def _phase_pass(case: BenchCase, ticks: int, warmup: int) -> dict[str, np.ndarray]:
@@ -472,6 +482,7 @@ def run_case(
         result_us=_us(phase["solve_problem"] - phase["solver"]),
         found_rate=float(tick["found"].mean()),
         iterations_median=float(np.median(tick["iterations"])),
+        rebuilds=int(tick["rebuilds"]),  # type: ignore[call-overload]
         nv=case.controller.robot.nv,
         nx=problem.layout.nx,
         n_eq=int(problem.E.shape[0]),
@@ -550,12 +561,14 @@ def format_table(report: dict) -> str:
             )
         )
     lines.append("")
-    lines.append(f"{'case':<17}  {'nv':>3}  {'nx':>3}  {'n_eq':>4}  {'n_in':>4}  lv  iters  what")
+    lines.append(
+        f"{'case':<17}  {'nv':>3}  {'nx':>3}  {'n_eq':>4}  {'n_in':>4}  lv  iters  cold  what"
+    )
     for row in report["cases"].values():
         lines.append(
             f"{row['case']:<17}  {row['nv']:>3}  {row['nx']:>3}  {row['n_eq']:>4}  "
             f"{row['n_in']:>4}  {row['levels']:>2}  {row['iterations_median']:>5.0f}  "
-            f"{row['description']}"
+            f"{row['rebuilds']:>4}  {row['description']}"
         )
         bad = {s: n for s, n in row["status_counts"].items() if s != "solved"}
         if bad:
@@ -565,7 +578,8 @@ def format_table(report: dict) -> str:
         "median/p95/p99: controller.solve per tick. update: RobotState.update alone (Pinocchio "
         "floor); assemble: build - update;\nsolve: proxsuite (result.solve_time, all levels); "
         "result: solve_problem - solve (cascade bands, tau, residuals);\nsolver_us: solve time "
-        "in the timed pass. found: every level solved. iters: proxsuite iterations, all levels."
+        "in the timed pass. found: every level solved. iters: median proxsuite iterations, all levels.\ncold: "
+        "solver objects rebuilt during the timed ticks (cold starts after a failed warm start)."
     )
     return "\n".join(lines)
 
