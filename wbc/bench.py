@@ -36,6 +36,7 @@ import argparse
 import gc
 import json
 import platform
+import subprocess
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -525,10 +526,27 @@ def _meta(ticks: int, warmup: int) -> dict:
         "machine": platform.machine(),
         "processor": platform.processor() or platform.machine(),
         "date": time.strftime("%Y-%m-%dT%H:%M:%S"),
+        "commit": _git_commit(),
         "ticks": ticks,
         "warmup": warmup,
         "dt_s": DT_S,
     }
+
+
+def _git_commit() -> str:
+    """``<short hash>`` (``+dirty`` with local changes) of a source checkout, else ``unknown``."""
+    root = Path(__file__).resolve().parents[1]
+    try:
+        out = subprocess.run(
+            ["git", "-C", str(root), "describe", "--always", "--dirty=+dirty"],
+            capture_output=True,
+            text=True,
+            timeout=5,
+            check=True,
+        )
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    return out.stdout.strip() or "unknown"
 
 
 # ---------------------------------------------------------------------- output
@@ -590,18 +608,24 @@ def compare(before: dict, after: dict) -> str:
     common = [c for c in before["cases"] if c in after["cases"]]
     lines = [
         f"{'case':<17}  {'median a':>9}  {'median b':>9}  "
-        + "  ".join(f"{k.removesuffix('_us'):>8}" for k in keys)
+        + "  ".join(f"{'r.' + k.removesuffix('_us'):>10}" for k in keys)
     ]
     for name in common:
         a, b = before["cases"][name], after["cases"][name]
         ratios = [b[k] / a[k] if a[k] > 0 else float("nan") for k in keys]
         lines.append(
             f"{name:<17}  {a['median_us']:>9.1f}  {b['median_us']:>9.1f}  "
-            + "  ".join(f"{r:>8.2f}" for r in ratios)
+            + "  ".join(f"{r:>10.2f}" for r in ratios)
         )
     only = sorted(set(before["cases"]) ^ set(after["cases"]))
     lines.append("")
-    lines.append("ratio = b / a (< 1: b is faster). times in µs.")
+    lines.append("r.X = X of b / X of a (< 1: b is faster); medians in µs.")
+    for tag, report in (("a", before), ("b", after)):
+        meta = report.get("meta", {})
+        lines.append(
+            f"{tag}: {meta.get('date', '?')}, commit {meta.get('commit', '?')}, "
+            f"{meta.get('ticks', '?')} ticks"
+        )
     if only:
         lines.append(f"in one file only (not compared): {only}")
     return "\n".join(lines)
