@@ -403,12 +403,17 @@ def _tick_pass(case: BenchCase, ticks: int, warmup: int) -> dict[str, np.ndarray
 
 def _solver_builds(ctrl: WholeBodyController) -> int:
     """Solver objects built so far (proxsuite: first tick, after a failure, cold retries)."""
-    return sum(int(getattr(s, "n_builds", 0)) for s in ctrl._solvers)
+    return sum(int(getattr(s, "n_builds", 0)) for s in _solvers(ctrl))
+
+
+def _solvers(ctrl: WholeBodyController) -> list:
+    """The controller's per-level solver objects (a private detail: empty if it changes)."""
+    return list(getattr(ctrl, "_solvers", []))
 
 
 def _phase_pass(case: BenchCase, ticks: int, warmup: int) -> dict[str, np.ndarray]:
     ctrl, loop = case.controller, _ClosedLoop(case)
-    for solver in ctrl._solvers:  # start cold like the tick pass did (no previous solution)
+    for solver in _solvers(ctrl):  # start cold like the tick pass did (no previous solution)
         reset = getattr(solver, "reset", None)
         if reset is not None:
             reset()
