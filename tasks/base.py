@@ -100,7 +100,7 @@ class MotionTask(Task):
         self.compute(ctx.state)
         nv = ctx.layout.nv
         A[:, :nv] = self.J
-        if ctx.layout.formulation is Formulation.INVERSE_DYNAMICS:
+        if ctx.inverse_dynamics:
             self.reference = self.controller(
                 ctx.state.t, self.error, self.error_rate, self.acceleration_ff
             )

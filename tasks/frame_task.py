@@ -101,20 +101,28 @@ class FrameTask(MotionTask):
         J6 = state.jacobian(self.frame, Reference.LOCAL_WORLD_ALIGNED)
         a6 = state.drift(self.frame, Reference.LOCAL_WORLD_ALIGNED)
         pose = state.placement(self.frame)
+        R = pose.rotation
         e6 = np.empty(6)
-        e6[:3] = self.target.translation - pose.translation
-        e6[3:] = pin.log3(self.target.rotation @ pose.rotation.T)
-        ed6 = self.target_velocity - J6 @ state.v
+        np.subtract(self.target.translation, pose.translation, out=e6[:3])
+        e6[3:] = pin.log3(self.target.rotation @ R.T)
+        twist = J6 @ state.v
+        ed6 = self.target_velocity - twist
         ff6 = self.target_acceleration
         if self.local:
-            R = pose.rotation
             rot = np.zeros((6, 6))
             rot[:3, :3] = rot[3:, 3:] = R.T
             J6, a6, e6, ed6, ff6 = rot @ J6, rot @ a6, rot @ e6, rot @ ed6, rot @ ff6
+            vff6 = ed6 + rot @ twist
+        else:
+            vff6 = self.target_velocity
+        if self.rows.size == 6:  # no mask: views, no copies
+            self.J, self.drift, self.error, self.error_rate = J6, a6, e6, ed6
+            self.acceleration_ff, self.velocity_ff = ff6, vff6
+            return
         r = self.rows
         self.J = J6[r]
         self.drift = a6[r]
         self.error = e6[r]
         self.error_rate = ed6[r]
         self.acceleration_ff = ff6[r]
-        self.velocity_ff = self.target_velocity[r] if not self.local else (ed6 + J6 @ state.v)[r]
+        self.velocity_ff = vff6[r]

@@ -24,7 +24,7 @@ class TorqueTask(Task):
 
     def __init__(self, name: str, robot, *, target=None, weight=1e-4):
         super().__init__(name, robot.na, weight=weight)
-        self._act = robot.actuated_v
+        self._act = robot.v_joints
         self.target = np.zeros(robot.na)
         if target is not None:
             self.set_target(target)

@@ -57,6 +57,7 @@ class LevelRows:
     H: np.ndarray
     g: np.ndarray
     Aw: np.ndarray
+    starts: np.ndarray  #: first row of each task, for per-task residual norms
 
 
 @dataclass
@@ -241,16 +242,15 @@ class WholeBodyController:
         self._blocks = []
         r_eq = r_in = 0
         for c, ke, ki in zip(self._constraints, n_eq, n_in, strict=True):
-            self._blocks.append(
-                (
-                    c,
-                    self._E[r_eq : r_eq + ke],
-                    self._e[r_eq : r_eq + ke],
-                    self._C[r_in : r_in + ki],
-                    self._lower[r_in : r_in + ki],
-                    self._upper[r_in : r_in + ki],
-                )
+            block = (
+                self._E[r_eq : r_eq + ke],
+                self._e[r_eq : r_eq + ke],
+                self._C[r_in : r_in + ki],
+                self._lower[r_in : r_in + ki],
+                self._upper[r_in : r_in + ki],
             )
+            c.init(layout, *block)
+            self._blocks.append((c, *block))
             r_eq += ke
             r_in += ki
         by_level: dict[int, list] = {}
@@ -281,6 +281,7 @@ class WholeBodyController:
                     np.zeros((nx, nx)),
                     np.zeros(nx),
                     np.zeros((m, nx)),
+                    np.array([slices[t.name].start for t in tasks], dtype=np.intp),
                 )
             )
         # bands of higher levels, preallocated per level
@@ -405,21 +406,22 @@ class WholeBodyController:
         state, layout = self.state, self._layout
         residuals = {}
         for lv in self._levels:
-            r = lv.A @ x - lv.b
-            for task in lv.tasks:
-                s = lv.slices[task.name]
-                residuals[task.name] = float(np.linalg.norm(r[s]))
+            r = lv.A @ x
+            r -= lv.b
+            norms = np.sqrt(np.add.reduceat(r * r, lv.starts))
+            for task, norm in zip(lv.tasks, norms.tolist(), strict=True):
+                residuals[task.name] = norm
                 if getattr(task, "force_task", False):
-                    task.error = -r[s]  # force error at the solution
+                    task.error = -r[lv.slices[task.name]]  # force error at the solution
         if self.formulation is Formulation.INVERSE_DYNAMICS:
             qdd = x[: layout.nv]
             lam = x[layout.nv :]
             gen = state.M @ qdd + state.h
             if layout.n_forces:
                 gen = gen - self._Jc.T @ lam
-            tau = gen[self.robot.actuated_v]
+            tau = gen[self.robot.v_joints]
             forces = {c.name: x[layout.force_slices[c.name]].copy() for c in layout.contacts}
-            if not np.all(np.isfinite(tau)):
+            if not np.isfinite(tau.sum()):
                 return self._fallback("non-finite torque from the QP solution", reports, solve_time)
             return SolveResult(
                 True,

@@ -91,6 +91,10 @@ class TickContext:
     contact_jacobian: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
     contact_drift: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
+    def __post_init__(self) -> None:
+        #: the formulation is inverse dynamics (a plain bool: cheap to test per task per tick)
+        self.inverse_dynamics = self.layout.formulation is Formulation.INVERSE_DYNAMICS
+
     @property
     def formulation(self) -> Formulation:
         return self.layout.formulation

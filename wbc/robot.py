@@ -50,8 +50,19 @@ class RobotModel:
         #: index of each actuated joint in v (and in q, shifted by 1 for a floating base)
         self._v_index = {n: self.model.joints[self.model.getJointId(n)].idx_v for n in names}
         self._q_index = {n: self.model.joints[self.model.getJointId(n)].idx_q for n in names}
-        self.actuated_v = np.array([self._v_index[n] for n in names], dtype=int)
         self.actuated_q = np.array([self._q_index[n] for n in names], dtype=int)
+        self.actuated_v = np.array([self._v_index[n] for n in names], dtype=int)
+        # 1-DoF joints below an optional free flyer are stored contiguously: slices (views,
+        # no copies) address them in the hot path
+        first_q = 7 if self.floating_base else 0
+        first_v = 6 if self.floating_base else 0
+        self.q_joints = slice(first_q, first_q + len(names))
+        self.v_joints = slice(first_v, first_v + len(names))
+        if not (
+            np.array_equal(self.actuated_q, np.arange(first_q, first_q + len(names)))
+            and np.array_equal(self.actuated_v, np.arange(first_v, first_v + len(names)))
+        ):
+            raise InvalidInput(f"unexpected joint layout in {name!r}: {self.actuated_q}")
         self.position_lower = self.model.lowerPositionLimit[self.actuated_q].copy()
         self.position_upper = self.model.upperPositionLimit[self.actuated_q].copy()
         self.velocity_limit = self.model.velocityLimit[self.actuated_v].copy()

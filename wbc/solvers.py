@@ -119,7 +119,7 @@ class ProxsuiteSolver(QpSolver):
 
     def solve(self, H, g, E, e, C, lower, upper) -> QpSolution:
         dims = (H.shape[0], E.shape[0], C.shape[0])
-        if np.any(lower > upper):
+        if (lower > upper).any():
             i = int(np.argmax(lower - upper))
             return QpSolution(
                 False,
@@ -170,7 +170,19 @@ class ProxsuiteSolver(QpSolver):
             self.reset()  # do not warm start from a failed solve
             return QpSolution(False, None, status, elapsed, int(info.iter))
         x = self._qp.results.x.copy()
-        return self._check(x, E, e, C, lower, upper, status, elapsed, int(info.iter))
+        # proxsuite's primal residual is measured on the unscaled problem (max violation of
+        # E x = e and l <= C x <= u): no need to recompute it here
+        violation = float(info.pri_res)
+        if not (violation <= self.tolerance and np.isfinite(x.sum())):
+            return QpSolution(
+                False,
+                None,
+                f"{status} but constraints violated by {violation:.3g}",
+                elapsed,
+                int(info.iter),
+                violation,
+            )
+        return QpSolution(True, x, status, elapsed, int(info.iter), violation)
 
 
 class QpsolversSolver(QpSolver):

@@ -28,6 +28,9 @@ class Reference(Enum):
     LOCAL_WORLD_ALIGNED = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 
+_PIN_REF = {r: r.value for r in Reference}
+
+
 class RobotState:
     """Pinocchio terms of a robot at one configuration and velocity.
 
@@ -45,25 +48,37 @@ class RobotState:
         self._a0 = np.zeros(robot.nv)
         self._q = robot.neutral()
         self._v = np.zeros(robot.nv)
+        # read-only views, made once: they follow every update
+        self._q_ro = self._q.view()
+        self._q_ro.flags.writeable = False
+        self._v_ro = self._v.view()
+        self._v_ro.flags.writeable = False
         self.t = 0.0
         self._jac: dict[tuple[int, pin.ReferenceFrame], np.ndarray] = {}
         self._drift: dict[tuple[int, pin.ReferenceFrame], np.ndarray] = {}
         self._placement: dict[int, pin.SE3] = {}
         self._cache: dict[str, object] = {}
         self.n_updates = 0
+        # Pinocchio >= 3.? fills both triangles of M in computeAllTerms; older versions only the
+        # upper one. Check once on a random state instead of symmetrising every tick.
+        rng = np.random.default_rng(0)
+        q_test = robot.random_configuration(rng)
+        self.data.M[:] = 0.0
+        pin.computeAllTerms(self.model, self.data, q_test, rng.normal(size=robot.nv))
+        self._full_M = bool(np.array_equal(self.data.M, self.data.M.T))
         self.update(self._q, self._v)
 
     # ------------------------------------------------------------------ the one pass
     def update(self, q: np.ndarray, v: np.ndarray, t: float = 0.0) -> None:
         """Recompute every term at (q, v). t [s] is the time stamp given to task controllers."""
-        if q.shape != (self.robot.nq,):
+        if q.shape != self._q.shape:
             raise InvalidShape("q", q.shape, (self.robot.nq,))
-        if v.shape != (self.robot.nv,):
+        if v.shape != self._v.shape:
             raise InvalidShape("v", v.shape, (self.robot.nv,))
-        if not (np.isfinite(q).all() and np.isfinite(v).all()):
-            raise InvalidInput(f"state has non-finite entries: q={q}, v={v}")
         self._q[:] = q
         self._v[:] = v
+        if not np.isfinite(self._q.sum() + self._v.sum()):  # one reduction for both
+            raise InvalidInput(f"state has non-finite entries: q={q}, v={v}")
         self.t = float(t)
         model, data = self.model, self.data
         pin.computeAllTerms(model, data, self._q, self._v)
@@ -80,20 +95,18 @@ class RobotState:
     @property
     def q(self) -> np.ndarray:
         """Configuration (nq,), read-only view."""
-        out = self._q.view()
-        out.flags.writeable = False
-        return out
+        return self._q_ro
 
     @property
     def v(self) -> np.ndarray:
         """Generalized velocity (nv,), read-only view."""
-        out = self._v.view()
-        out.flags.writeable = False
-        return out
+        return self._v_ro
 
     @property
     def M(self) -> np.ndarray:
         """Joint-space mass matrix (nv, nv), symmetric."""
+        if self._full_M:
+            return self.data.M
         M = self._cache.get("M")
         if M is None:
             M = np.triu(self.data.M) + np.triu(self.data.M, 1).T
@@ -200,10 +213,10 @@ class RobotState:
     ) -> np.ndarray:
         """Frame Jacobian (6, nv), [linear; angular], expressed in ``reference``."""
         fid = frame if isinstance(frame, int) else self.robot.frame_id(frame)
-        key = (fid, reference.value)
+        key = (fid, reference)
         J = self._jac.get(key)
         if J is None:
-            J = pin.getFrameJacobian(self.model, self.data, fid, reference.value)
+            J = pin.getFrameJacobian(self.model, self.data, fid, _PIN_REF[reference])
             self._jac[key] = J
         return J
 
@@ -212,11 +225,11 @@ class RobotState:
     ) -> np.ndarray:
         """Frame acceleration at q̈ = 0 (6,): ``J̇ v`` with the classical (not spatial) linear part."""
         fid = frame if isinstance(frame, int) else self.robot.frame_id(frame)
-        key = (fid, reference.value)
+        key = (fid, reference)
         a = self._drift.get(key)
         if a is None:
             a = pin.getFrameClassicalAcceleration(
-                self.model, self.data, fid, reference.value
+                self.model, self.data, fid, _PIN_REF[reference]
             ).vector
             self._drift[key] = a
         return a

@@ -13,7 +13,9 @@ class Constraint:
     """A constraint fills equality and inequality rows in preallocated blocks.
 
     Subclasses give their row counts for a layout (fixed while the structure is unchanged) and
-    fill them each tick. The blocks passed to :meth:`fill` are zeroed views into the QP arrays:
+    fill them each tick. The blocks are zeroed once when allocated, then :meth:`init` writes the
+    constant entries and :meth:`fill` must write the same varying entries every tick. The
+    blocks are views into the QP arrays:
     ``E (n_eq, nx)``, ``e (n_eq,)``, ``C (n_in, nx)``, ``lower (n_in,)``, ``upper (n_in,)``.
     """
 
@@ -24,6 +26,11 @@ class Constraint:
 
     def n_in(self, layout: Layout) -> int:
         return 0
+
+    def init(self, layout: Layout, E, e, C, lower, upper) -> None:
+        """Write the entries that never change while the structure is unchanged (called once
+        after the blocks are allocated). ``fill`` then writes only what changes per tick."""
+        return None
 
     def fill(
         self,

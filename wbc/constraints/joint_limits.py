@@ -53,33 +53,41 @@ class JointLimits(Constraint):
         v_lim[~(v_lim > 0)] = np.inf
         self.v_limit = v_lim
         self.a_brake = float(braking_acceleration)
-        self._act_q = robot.actuated_q
-        self._act_v = robot.actuated_v
-        self._rows = np.arange(len(self._act_v))
+        self._act_q = robot.q_joints
+        self._act_v = robot.v_joints
+        self._rows = np.arange(robot.na)
+        self._cols = robot.actuated_v
 
     def n_in(self, layout: Layout) -> int:
-        return len(self._act_v)
+        return len(self._rows)
+
+    def init(self, layout, E, e, C, lower, upper) -> None:
+        C[self._rows, self._cols] = 1.0
 
     def bounds(self, q: np.ndarray, v: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        """Acceleration bounds (na,), (na,) for the actuated joints at (q, v)."""
+        """Acceleration bounds (na,), (na,) for the actuated joints at (q, v).
+
+        Infinite limits give infinite bounds (no NaN can arise: distances are clamped at 0).
+        """
         qa, va = q[self._act_q], v[self._act_v]
-        with np.errstate(invalid="ignore"):
-            d_up = np.maximum(self.q_upper - qa - va * dt, 0.0)
-            d_lo = np.maximum(qa + va * dt - self.q_lower, 0.0)
-            v_up = np.minimum(self.v_limit, np.sqrt(2.0 * self.a_brake * d_up))
-            v_lo = np.minimum(self.v_limit, np.sqrt(2.0 * self.a_brake * d_lo))
-            upper = np.minimum((v_up - va) / dt, (self.q_upper - qa - va * dt) / dt**2)
-            lower = np.maximum((-v_lo - va) / dt, (self.q_lower - qa - va * dt) / dt**2)
-        upper[np.isnan(upper)] = np.inf
-        lower[np.isnan(lower)] = -np.inf
+        q_next = va * dt
+        q_next += qa
+        d_up = self.q_upper - q_next  # distance to the limits after one step at v
+        d_lo = q_next - self.q_lower
+        # fastest speed from which a_brake stops the joint at the limit (0 past it)
+        v_up = np.sqrt(np.maximum(d_up, 0.0) * (2.0 * self.a_brake))
+        v_lo = np.sqrt(np.maximum(d_lo, 0.0) * (2.0 * self.a_brake))
+        np.minimum(v_up, self.v_limit, out=v_up)
+        np.minimum(v_lo, self.v_limit, out=v_lo)
+        inv_dt = 1.0 / dt
+        upper = np.minimum((v_up - va) * inv_dt, d_up * (inv_dt * inv_dt))
+        lower = np.maximum((-v_lo - va) * inv_dt, d_lo * -(inv_dt * inv_dt))
         # past a limit both sides can cross; keep the box non-empty, pushing back inside
-        crossed = lower > upper
-        lower[crossed] = upper[crossed]
+        np.minimum(lower, upper, out=lower)
         return lower, upper
 
     def fill(self, ctx, E, e, C, lower, upper):
         state, dt = ctx.state, ctx.dt
-        C[self._rows, self._act_v] = 1.0
         if ctx.layout.formulation is Formulation.INVERSE_DYNAMICS:
             lower[:], upper[:] = self.bounds(state.q, state.v, dt)
         else:

@@ -36,18 +36,18 @@ class TorqueLimits(Constraint):
         upper[~(upper > 0)] = np.inf  # 0 in a URDF means "not given"
         self.upper = upper
         self.lower = -upper
-        self._act = robot.actuated_v
-        self._floating = robot.floating_base
+        self._act = robot.v_joints
+        self._na = robot.na
 
     def n_in(self, layout: Layout) -> int:
         if layout.formulation is not Formulation.INVERSE_DYNAMICS:
             raise StructureError("torque limits need the inverse-dynamics formulation")
-        return len(self._act)
+        return self._na
 
     def fill(self, ctx, E, e, C, lower, upper):
         state, nv = ctx.state, ctx.layout.nv
         a = self._act
-        C[:, :nv] = state.M[6:] if self._floating else state.M[a]
+        C[:, :nv] = state.M[a]
         if ctx.layout.n_forces:
             np.negative(ctx.contact_jacobian[:, a].T, out=C[:, nv:])
         h = state.h[a]
