@@ -63,18 +63,25 @@ class ObjectWrenchTask(ForceTask):
             layout.force_slice(n)
             if not isinstance(names[n], PointContact):
                 raise StructureError(f"task {self.name!r}: contact {n!r} is not a PointContact")
+        # cached for the ticks of this structure: frames and force columns of the contacts
+        self._frames = [names[n].frame for n in self.contact_names]
+        self._columns = np.concatenate(
+            [
+                np.arange(
+                    layout.force_slice_in_lambda(n).start, layout.force_slice_in_lambda(n).stop
+                )
+                for n in self.contact_names
+            ]
+        )
+        self._A = np.zeros((6, layout.n_forces))
 
     def grasp_matrix(self, state) -> np.ndarray:
         """``G (6, 3n)`` of the listed contacts at this tick."""
-        layout_contacts = self.contact_names
-        points = np.array([state.position(self._frames[n]) for n in layout_contacts])
+        points = np.array([state.position(f) for f in self._frames])
         return grasp_matrix(points, self.center)
 
     def compute_force_rows(self, ctx):
-        layout = ctx.layout
-        self._frames = {c.name: c.frame for c in layout.contacts}
-        G = self.grasp_matrix(ctx.state)
-        A = np.zeros((6, layout.n_forces))
-        for i, n in enumerate(self.contact_names):  # one block per contact
-            A[:, layout.force_slice_in_lambda(n)] = -G[:, 3 * i : 3 * i + 3]
+        A = self._A
+        A[:, self._columns] = self.grasp_matrix(ctx.state)
+        np.negative(A, out=A)
         return A[self.rows], self.target[self.rows]

@@ -159,6 +159,7 @@ class PointContact(Contact):
             raise InvalidInput(f"contact {self.name!r}: normal must be a non-zero vector, got {n}")
         self.normal = n / norm
         self._basis = _tangent_basis(self.normal)
+        self._facets_world = self._pyramid @ self._basis.T  # (facets, 3), fixed per normal
 
     def jacobian(self, state):
         return state.jacobian(self.frame, Reference.LOCAL_WORLD_ALIGNED)[:3]
@@ -173,7 +174,7 @@ class PointContact(Contact):
     def inequality_rows(self, state, C, lower, upper):
         k = self.friction_facets
         # friction facets in (t1, t2, n) coordinates, rotated into the world: F Rᵀ λ <= 0
-        C[:k] = self._pyramid @ self._basis.T
+        C[:k] = self._facets_world
         lower[:k] = -np.inf
         upper[:k] = 0.0
         C[k] = self.normal
@@ -231,6 +232,7 @@ class SurfaceContact(Contact):
         self.half_width = float(half_width)
         self.model = model
         self.dim = 12 if model is SurfaceModel.CORNERS else 6
+        self._skews = np.zeros((4, 3, 3))
         #: corner positions in the contact frame (4, 3)
         self.corners_local = np.array(
             [
@@ -255,15 +257,22 @@ class SurfaceContact(Contact):
     def _corner_offsets_world(self, state) -> np.ndarray:
         return self.corners_local @ state.rotation(self.frame).T  # (4, 3)
 
+    def _corner_skews(self, r: np.ndarray) -> np.ndarray:
+        """Stacked skew matrices ``[r_i]× (12, 3)`` of the four corner offsets ``r (4, 3)``."""
+        S = self._skews
+        S[:, 0, 1], S[:, 0, 2] = -r[:, 2], r[:, 1]
+        S[:, 1, 0], S[:, 1, 2] = r[:, 2], -r[:, 0]
+        S[:, 2, 0], S[:, 2, 1] = -r[:, 1], r[:, 0]
+        return S.reshape(12, 3)
+
     def jacobian(self, state):
         if self.model is SurfaceModel.WRENCH:
             return state.jacobian(self.frame, Reference.LOCAL)
         J = state.jacobian(self.frame, Reference.LOCAL_WORLD_ALIGNED)
-        Jv, Jw = J[:3], J[3:]
-        out = np.empty((12, J.shape[1]))
-        for i, r in enumerate(self._corner_offsets_world(state)):  # 4 corners, not per scalar
-            # velocity of point p = o + r: v_o + ω × r = v_o − [r]× ω
-            out[3 * i : 3 * i + 3] = Jv - _skew(r) @ Jw
+        S = self._corner_skews(self._corner_offsets_world(state))
+        # velocity of each corner p = o + r: v_o + ω × r = v_o − [r]× ω
+        out = np.tile(J[:3], (4, 1))
+        out -= S @ J[3:]
         return out
 
     def drift(self, state):
@@ -272,9 +281,15 @@ class SurfaceContact(Contact):
         a = state.drift(self.frame, Reference.LOCAL_WORLD_ALIGNED)
         w = state.velocity(self.frame, Reference.LOCAL_WORLD_ALIGNED)[3:]
         r = self._corner_offsets_world(state)
-        # classical acceleration of p = o + r: a_o + α × r + ω × (ω × r)
-        acc = a[:3] + np.cross(a[3:], r) + np.cross(w, np.cross(w, r))
-        return acc.reshape(-1)
+        S = self._corner_skews(r)
+        # classical acceleration of p = o + r: a_o + α × r + ω × (ω × r),
+        # with ω × (ω × r) = (ω ωᵀ − |ω|² I) r
+        W = np.outer(w, w)
+        W.flat[::4] -= w @ w
+        acc = np.tile(a[:3], 4)
+        acc -= S @ a[3:]
+        acc += (r @ W).reshape(-1)
+        return acc
 
     @property
     def n_inequalities(self) -> int:
@@ -286,16 +301,18 @@ class SurfaceContact(Contact):
         k = self.friction_facets
         if self.model is SurfaceModel.CORNERS:
             R = state.rotation(self.frame)  # world_from_contact: (t1, t2, n) = columns
-            rows = self._pyramid @ R.T
-            C[:] = 0.0
+            block = np.empty((k + 1, 3))
+            np.matmul(self._pyramid, R.T, out=block[:k])
+            block[k] = R[:, 2]
+            blocks = C.reshape(4, k + 1, 4, 3)  # one (k+1, 3) block per corner on the diagonal
             for i in range(4):
-                r0 = i * (k + 1)
-                C[r0 : r0 + k, 3 * i : 3 * i + 3] = rows
-                C[r0 + k, 3 * i : 3 * i + 3] = R[:, 2]
-                lower[r0 : r0 + k] = -np.inf
-                upper[r0 : r0 + k] = 0.0
-                lower[r0 + k] = self.min_normal_force
-                upper[r0 + k] = self.max_normal_force
+                blocks[i, :, i, :] = block
+            lo = lower.reshape(4, k + 1)
+            up = upper.reshape(4, k + 1)
+            lo[:, :k] = -np.inf
+            up[:, :k] = 0.0
+            lo[:, k] = self.min_normal_force
+            up[:, k] = self.max_normal_force
             return
         # wrench [fx fy fz τx τy τz] in the contact frame
         C[:] = 0.0

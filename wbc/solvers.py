@@ -19,6 +19,7 @@ import proxsuite
 from .errors import InvalidInput, SolverNotFound
 
 _SOLVED = proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
+_STATUS_NAMES = {v: k for k, v in proxsuite.proxqp.QPSolverOutput.__members__.items()}
 
 __all__ = [
     "QpSolution",
@@ -103,7 +104,7 @@ class ProxsuiteSolver(QpSolver):
 
     name = "proxsuite"
 
-    def __init__(self, *, eps_abs: float = 1e-9, max_iter: int = 1000, tolerance: float = 1e-6):
+    def __init__(self, *, eps_abs: float = 1e-8, max_iter: int = 1000, tolerance: float = 1e-6):
         super().__init__(tolerance)
         self.eps_abs = float(eps_abs)
         self.max_iter = int(max_iter)
@@ -165,7 +166,7 @@ class ProxsuiteSolver(QpSolver):
             self.n_builds += 1
         elapsed = time.perf_counter() - t0
         info = self._qp.results.info
-        status = str(info.status).split(".")[-1]
+        status = _STATUS_NAMES.get(info.status) or str(info.status).split(".")[-1]
         if info.status != _SOLVED:
             self.reset()  # do not warm start from a failed solve
             return QpSolution(False, None, status, elapsed, int(info.iter))
