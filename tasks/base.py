@@ -50,6 +50,10 @@ class Task:
         """Write the task's rows ``A (k, nx)`` and ``b (k,)`` in place."""
         raise NotImplementedError
 
+    def frames(self) -> list[str]:
+        """Names of the Pinocchio frames the task reads (validated when it is added)."""
+        return [getattr(self, a) for a in ("frame", "frame_a", "frame_b") if hasattr(self, a)]
+
     def supports(self, formulation: Formulation) -> bool:
         return True
 

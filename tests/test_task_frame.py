@@ -296,18 +296,14 @@ def test_constructor_errors():
 def test_unknown_frame_is_reported_with_the_valid_frames():
     robot = panda()
     ctrl = WholeBodyController(robot, dt=DT)
-    ctrl.add_task(FrameTask("ee", "panda_hnad"))
     with pytest.raises(
         InvalidFrame, match="unknown frame 'panda_hnad'; valid frames: .*panda_hand"
     ):
-        ctrl.solve(PANDA_READY, np.zeros(7))
+        ctrl.add_task(FrameTask("ee", "panda_hnad"))
+    assert "ee" not in ctrl.tasks  # nothing half-applied
+    assert ctrl.solve(PANDA_READY, np.zeros(7)).status == "no task: nothing to solve"
 
 
-@pytest.mark.xfail(
-    reason="WholeBodyController.add_task does not validate a FrameTask's frame: the unknown "
-    "frame is only reported at the first solve, and the controller keeps the broken task",
-    strict=True,
-)
 def test_add_task_rejects_an_unknown_frame():
     ctrl = WholeBodyController(panda(), dt=DT)
     with pytest.raises(InvalidFrame, match="panda_hnad"):

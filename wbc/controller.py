@@ -167,6 +167,8 @@ class WholeBodyController:
             raise InvalidInput(
                 f"a task named {task.name!r} exists already; task names: {list(self._tasks)}"
             )
+        for frame in task.frames():
+            self.robot.frame_id(frame)  # InvalidFrame lists the valid frames
         if not task.supports(self.formulation):
             raise StructureError(
                 f"task {task.name!r} ({type(task).__name__}) does not support the "
