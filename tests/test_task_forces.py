@@ -50,16 +50,17 @@ WRENCH_WEIGHT = 1e3  # makes the regularisation bias (1e-6 / weight) negligible
 
 
 #: proxsuite back-end failures on well-posed problems (see the report; daqp solves them all)
-PROXSUITE_MAX_ITER = pytest.mark.xfail(
-    reason="wbc/solvers.py ProxsuiteSolver uses eps_abs=1e-9 with eps_rel=0 and max_iter=1000: "
-    "with a large cost scale (weights >= 1e3..1e6) the absolute dual tolerance is not reached "
-    "in 1000 iterations and the tick falls back (PROXQP_MAX_ITER_REACHED); daqp solves it",
+PROXSUITE_STALLS = pytest.mark.xfail(
+    reason="wbc/solvers.py ProxsuiteSolver: eps_abs=1e-8 is absolute (eps_rel=0); with this cost "
+    "(H eigenvalues 1e-6 .. 3e3) proxsuite stalls at dual residual 7.7e-8 (still at 20000 "
+    "iterations): PROXQP_MAX_ITER_REACHED and the tick falls back; daqp solves it",
     strict=True,
 )
 PROXSUITE_FALSE_INFEASIBLE = pytest.mark.xfail(
-    reason="wbc/solvers.py ProxsuiteSolver: level 2 of the cascade reported "
-    "PROXQP_PRIMAL_INFEASIBLE although level 1's solution satisfies every level-2 constraint "
-    "(the bands are centred on it); daqp solves it",
+    reason="wbc/solvers.py ProxsuiteSolver leaves proxsuite's eps_primal_inf at its default 1e-4 "
+    "(eps_dual_inf is set to 1e-16): level 2 of the cascade is declared PROXQP_PRIMAL_INFEASIBLE "
+    "after 1-2 iterations although level 1's solution satisfies it; with eps_primal_inf=1e-12 it "
+    "solves in 10-17 iterations (τ within 2e-6 of τ*)",
     strict=True,
 )
 
@@ -141,7 +142,7 @@ def test_object_wrench_is_realised_inside_the_friction_pyramids(wrench, facets):
     _assert_in_friction_cones(res, contacts, ctrl.state)
 
 
-@pytest.mark.parametrize("solver", [pytest.param("proxsuite", marks=PROXSUITE_MAX_ITER), "daqp"])
+@pytest.mark.parametrize("solver", [pytest.param("proxsuite", marks=PROXSUITE_STALLS), "daqp"])
 def test_object_wrench_mask_selects_rows(solver):
     robot, ctrl, contacts, center = _trifinger_controller(solver=solver)
     task = ObjectWrenchTask(
@@ -265,7 +266,7 @@ def test_heavy_torque_task_wins_over_a_posture_task():
     assert errors[1e1] > 20 * errors[1e3] > 400 * errors[1e5]
 
 
-@pytest.mark.parametrize("solver", [pytest.param("proxsuite", marks=PROXSUITE_MAX_ITER), "daqp"])
+@pytest.mark.parametrize("solver", ["proxsuite", "daqp"])
 def test_torque_weight_1e6_against_a_posture_task_is_solved(solver):
     robot = panda()
     tau_ref = np.array([2.0, -30.0, 1.0, 10.0, 0.5, 1.0, 0.1])

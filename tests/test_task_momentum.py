@@ -82,19 +82,13 @@ def test_momentum_of_a_fixed_base_arm_converges_to_zero():
     assert np.linalg.norm(_momentum(robot, q, v)) < h0 / 100
 
 
-PROXSUITE_MAX_ITER = pytest.mark.xfail(
-    reason="wbc/solvers.py ProxsuiteSolver (eps_abs=1e-9, max_iter=1000): when task rows lie in "
-    "the span of the floating-base equality rows and conflict with them, proxsuite needs ~1900 "
-    "iterations (dual residual 2e-9 at iteration 1000) and the tick falls back; proxqp via "
-    "qpsolvers, daqp, quadprog and osqp solve it",
-    strict=True,
-)
-
-
-@pytest.mark.parametrize("solver", [pytest.param("proxsuite", marks=PROXSUITE_MAX_ITER), "daqp"])
+@pytest.mark.parametrize("solver", ["proxsuite", "daqp"])
 @pytest.mark.parametrize("rate", [(0.0,) * 6, (5.0, 0.0, 30.0, 1.0, -2.0, 3.0)])
 def test_free_flight_cannot_change_momentum(solver, rate):
-    """Floating Panda, no contact: whatever the task asks, ḣ = A_g q̈ + Ȧ_g v = [m g; 0]."""
+    """Floating Panda, no contact: whatever the task asks, ḣ = A_g q̈ + Ȧ_g v = [m g; 0].
+
+    The task rows span the same space as the floating-base equality rows and conflict with
+    them (with proxsuite's eps_abs = 1e-9 this needed ~1900 iterations and fell back)."""
     robot = panda_floating()
     q, v = random_state(robot, 4, v_scale=0.5)
     task = MomentumTask(kp=10.0)
