@@ -1,0 +1,453 @@
+"""The 1 kHz Panda peg-in-hole controller and its plant, driven by 10 Hz commands.
+
+.. code-block:: text
+
+    policy (10 Hz) ── Command(target pose, stiffness, integral gain, force axes) ──┐
+    plant.read() → wrist force (+ noise) → peg-tip task (level 1) + posture (level 2)
+    → WholeBodyController QP (torque + joint limits) → τ → plant.apply / step   (1 kHz)
+
+The level-1 task is a :class:`~wbc.tasks.hybrid_force_position_task.HybridForcePositionTask`
+on the ``peg_tip`` frame (a :class:`~wbc.tasks.cartesian_impedance_task.CartesianImpedanceTask`
+when every axis is position controlled) with the Panda insertion impedance
+(:meth:`wbc.impedance.CartesianImpedance.panda_insertion`: K_P ≤ 1000 N/m and 50 N·m/rad,
+translation error clipped to 5 cm per axis, rotation error as axis-angle, critical damping
+``2 sqrt(Λ K_P)``, K_I ≤ 10 N/(m·s) and 5 N·m/(rad·s), clipped integral reset at each new
+command target). A :class:`~wbc.tasks.posture_task.PostureTask` sits on level 2 (strict
+hierarchy: it acts in the null space of the peg-tip task).
+
+Between two commands the system, per tick,
+
+* moves the task target from the previous command target to the new one in a straight line
+  (position) and along the geodesic (rotation) over ``interpolation_s`` (no target jump);
+* moves the applied stiffness toward the commanded one by at most ``stiffness_rate`` per second
+  (so a commanded stiffness step, even a drop to zero, never makes the torque jump).
+
+Plant: MuJoCo with the joint friction and damping of ``build_panda(plant_friction=True)``
+(unknown to the controller), and a wrist force reading with Gaussian noise
+(``force_noise_std_n``, default 1 N: 95 % of the readings within ±2 N).
+
+Force convention everywhere in this package: the force **the peg applies on the environment**,
+world axes [N], obtained from the wrist sensor (the force the hand applies on the peg, hand
+axes) as ``R_site f_sensor + m_peg g``; with the peg in free space it reads zero.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from wbc.controller import WholeBodyController
+from wbc.errors import InvalidInput, InvalidShape
+from wbc.impedance import CartesianImpedance
+from wbc.models.panda import HAND_DOWN_ROTATION, build_panda, solve_peg_tip_ik
+from wbc.models.scene import Scene
+from wbc.pid import PANDA_INSERTION_LIMITS, bounded_gain
+from wbc.plant import MujocoPlant
+from wbc.tasks.hybrid_force_position_task import HybridForcePositionTask
+from wbc.tasks.posture_task import PostureTask
+
+__all__ = [
+    "Command",
+    "Observation",
+    "InsertionSystem",
+    "PegTipTask",
+    "interpolate_pose",
+    "CLEARANCES_MM",
+    "PEG_SIZE_FOR_CLEARANCE_MM",
+    "STIFFNESS_MAX",
+    "INTEGRAL_GAIN_MAX",
+    "GRAVITY_M_S2",
+]
+
+#: clearances [mm] of the experiments and the peg side [mm] for each in the 30 mm hole
+CLEARANCES_MM = (5.0, 1.0, 0.5)
+PEG_SIZE_FOR_CLEARANCE_MM = {5.0: 25.0, 1.0: 29.0, 0.5: 29.5}
+#: per-axis bounds [N/m ×3, N·m/rad ×3] and [N/(m·s) ×3, N·m/(rad·s) ×3]
+STIFFNESS_MAX = PANDA_INSERTION_LIMITS.kp_max.copy()
+INTEGRAL_GAIN_MAX = PANDA_INSERTION_LIMITS.ki_max.copy()
+GRAVITY_M_S2 = 9.81
+#: default damping of the force-controlled axes [N·s/m]: ~10 mm/s free-space approach at 5 N
+FORCE_DAMPING = 400.0
+_AXES = ("x", "y", "z", "rx", "ry", "rz")
+
+
+def _vector6(value, name: str) -> np.ndarray:
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim == 0:
+        arr = np.full(6, float(arr))
+    if arr.shape != (6,):
+        raise InvalidShape(name, arr.shape, (6,))
+    if not np.all(np.isfinite(arr)):
+        raise InvalidInput(f"{name} must be finite, got {arr}")
+    return arr
+
+
+@dataclass
+class Command:
+    """What a 10 Hz policy sends to the 1 kHz controller.
+
+    Attributes:
+        target: target pose of the peg tip (world frame).
+        stiffness: (6,) [N/m ×3, N·m/rad ×3], ≤ :data:`STIFFNESS_MAX`.
+        integral_gain: (6,) K_I [N/(m·s) ×3, N·m/(rad·s) ×3], ≤ :data:`INTEGRAL_GAIN_MAX`
+            (0 for PD).
+        force_axes: (6,) bools, world axes [x, y, z, rx, ry, rz]: True = force controlled
+            (hybrid selection), False = impedance.
+        force_target: (6,) force / moment [N; N·m] the peg should apply on the environment on
+            the force-controlled axes, world axes (e.g. ``(0, 0, -5, 0, 0, 0)`` pushes down).
+        force_damping: (6,) damping [N·s/m; N·m·s/rad] of the force-controlled axes (sets
+            the free-space speed ``≈ 1.5 |f*| / d`` before contact).
+    """
+
+    target: pin.SE3
+    stiffness: np.ndarray
+    integral_gain: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    force_axes: np.ndarray = field(default_factory=lambda: np.zeros(6, dtype=bool))
+    force_target: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    force_damping: np.ndarray = field(default_factory=lambda: np.full(6, FORCE_DAMPING))
+
+
+@dataclass
+class Observation:
+    """What a policy sees at a 10 Hz step.
+
+    Attributes:
+        t: time since the episode start [s].
+        position: peg-tip position (3,) [m], world.
+        rotation: peg-tip orientation (3, 3), world from tip.
+        velocity: peg-tip twist (6,) [m/s; rad/s], world-aligned.
+        force: measured (noisy) force the peg applies on the environment (3,) [N], world.
+        stiffness: stiffness applied now (6,) [N/m ×3, N·m/rad ×3].
+        target: the task target now (world).
+        goal: the insertion goal pose of the peg tip (world).
+    """
+
+    t: float
+    position: np.ndarray
+    rotation: np.ndarray
+    velocity: np.ndarray
+    force: np.ndarray
+    stiffness: np.ndarray
+    target: pin.SE3
+    goal: pin.SE3
+
+
+class PegTipTask(HybridForcePositionTask):
+    """The hybrid peg-tip task with a target that can move without forgetting the integrals.
+
+    :meth:`set_target` of the parent resets the impedance integral *and* the force integral;
+    :meth:`move_target` changes the target only (used for the per-tick interpolation), and
+    :meth:`reset_force_integral` clears the force loop when its axes change.
+    """
+
+    def move_target(self, transform_target_to_world: pin.SE3) -> None:
+        """New target pose (zero target twist), integrals kept."""
+        self.target = transform_target_to_world.copy()
+        self.target_velocity = np.zeros(6)
+        self.target_acceleration = np.zeros(6)
+
+    def reset_force_integral(self) -> None:
+        self._force_integral.reset()
+
+
+class InsertionSystem:
+    """Panda + peg + hole, the 1 kHz QP controller, and the 10 Hz command interface.
+
+    Args:
+        clearance_mm: hole clearance, one of :data:`CLEARANCES_MM` (peg 25, 29 or 29.5 mm in
+            the 30 mm hole), or ``scene`` instead.
+        scene: a ready ``build_panda(...)`` scene (overrides ``clearance_mm``).
+        plant_friction: joint friction and damping in the plant only (the realism of the
+            issue: a PD at 200 N/m misses by centimetres).
+        force_noise_std_n: standard deviation [N] of the wrist force reading, per axis.
+        policy_period_s: command period [s] (10 Hz).
+        control_period_s: controller period [s] (1 kHz).
+        interpolation_s: time [s] over which a new command target is reached.
+        stiffness_rate: max rate of the applied stiffness (6,) or scalar
+            [N/(m·s) ×3, N·m/(rad·s) ×3] (default: 0 → max in 20 ms).
+        integral_limit: bound of the impedance integral ``e_I`` (6,) [m·s ×3, rad·s ×3].
+        posture_kp: posture task gain [1/s²] (level 2).
+        seed: seed of the force noise.
+
+    Raises:
+        InvalidInput: unknown clearance, non-positive periods, or periods that are not whole
+            multiples (the policy period must be a multiple of the control period).
+    """
+
+    def __init__(
+        self,
+        clearance_mm: float = 1.0,
+        *,
+        scene: Scene | None = None,
+        plant_friction: bool = True,
+        force_noise_std_n: float = 1.0,
+        policy_period_s: float = 0.1,
+        control_period_s: float = 0.001,
+        interpolation_s: float = 0.1,
+        stiffness_rate=(5e4, 5e4, 5e4, 2.5e3, 2.5e3, 2.5e3),
+        integral_limit=(0.5, 0.5, 0.5, 0.2, 0.2, 0.2),
+        posture_kp: float = 25.0,
+        seed: int = 0,
+    ):
+        if scene is None:
+            if float(clearance_mm) not in PEG_SIZE_FOR_CLEARANCE_MM:
+                raise InvalidInput(
+                    f"clearance_mm {clearance_mm!r} is not one of the scenes; valid choices: "
+                    f"{sorted(PEG_SIZE_FOR_CLEARANCE_MM)} (or pass scene=build_panda(...))"
+                )
+            scene = build_panda(
+                peg_size_mm=PEG_SIZE_FOR_CLEARANCE_MM[float(clearance_mm)],
+                plant_friction=plant_friction,
+            )
+        if "peg_tip" not in scene.frames:
+            raise InvalidInput("the scene has no peg: build it with build_panda(peg_size_mm=...)")
+        if not (np.isfinite(force_noise_std_n) and force_noise_std_n >= 0):
+            raise InvalidInput(f"force_noise_std_n must be >= 0 [N], got {force_noise_std_n!r}")
+        for name, value in (
+            ("policy_period_s", policy_period_s),
+            ("control_period_s", control_period_s),
+            ("interpolation_s", interpolation_s),
+        ):
+            if not (np.isfinite(value) and value > 0):
+                raise InvalidInput(f"{name} must be > 0 [s], got {value!r}")
+        ratio = policy_period_s / control_period_s
+        if abs(ratio - round(ratio)) > 1e-6:
+            raise InvalidInput(
+                f"policy_period_s {policy_period_s} is not a whole multiple of control_period_s "
+                f"{control_period_s}"
+            )
+        self.scene = scene
+        self.params = scene.params
+        self.clearance_mm = float(scene.params["clearance_mm"])
+        self.policy_period_s = float(policy_period_s)
+        self.control_period_s = float(control_period_s)
+        self.ticks_per_step = int(round(ratio))
+        self.interpolation_ticks = max(1, int(round(interpolation_s / control_period_s)))
+        self.force_noise_std_n = float(force_noise_std_n)
+        #: the filtered peak force averages the true force over this many ticks (10 ms)
+        self.force_window_ticks = max(1, int(round(0.01 / control_period_s)))
+        self.stiffness_rate = _vector6(stiffness_rate, "stiffness_rate")
+        if np.any(self.stiffness_rate <= 0):
+            raise InvalidInput(f"stiffness_rate must be > 0, got {self.stiffness_rate}")
+        self._rng = np.random.default_rng(seed)
+
+        self.hole_position = np.asarray(scene.params["hole_position_m"], dtype=float)
+        self.surface_z = float(self.hole_position[2])
+        self.insert_depth_m = scene.params["insert_depth_mm"] / 1000.0
+        self.hole_half_m = scene.params["hole_size_mm"] / 2000.0
+        self.base_half_m = self.hole_half_m + scene.params["hole_wall_mm"] / 1000.0
+        self.peg_half_m = scene.params["peg_size_mm"] / 2000.0
+        self.peg_mass_kg = float(scene.params["peg_mass_kg"])
+        self.goal = pin.SE3(
+            HAND_DOWN_ROTATION, self.hole_position - np.array([0.0, 0.0, self.insert_depth_m])
+        )
+        self.q_home = np.asarray(scene.params["q_above_hole_rad"], dtype=float)
+
+        self.plant = MujocoPlant(scene, control_period=control_period_s, seed=seed)
+        self.controller = WholeBodyController(scene.robot, dt=control_period_s)
+        impedance = CartesianImpedance.panda_insertion(
+            STIFFNESS_MAX, integral_gain=0.0, integral_limit=integral_limit
+        )
+        self.task = PegTipTask(
+            "peg_tip",
+            "peg_tip",
+            impedance=impedance,
+            force_gain=0.5,
+            force_integral_gain=5.0,
+            force_damping=FORCE_DAMPING,
+            force_integral_limit=0.4,
+        )
+        self.posture = PostureTask(
+            "posture",
+            scene.robot,
+            kp=posture_kp,
+            target=dict(zip(scene.robot.joint_names, self.q_home, strict=True)),
+        )
+        self.controller.add_task(self.task, level=1)
+        self.controller.add_task(self.posture, level=2)
+        self._site = self.plant.data.site(scene.sites["wrist_ft"])
+        self._tip_frame = scene.robot.frame_id("peg_tip")
+        self._pdata = scene.robot.model.createData()
+        self.reset()
+
+    # ------------------------------------------------------------------ episode
+    def reset(self, q: np.ndarray | None = None) -> Observation:
+        """Put the robot at rest at ``q`` [rad] (default: the home posture above the hole).
+
+        The task target is the current tip pose, the stiffness the maximum, the integrals zero.
+        """
+        q = self.q_home if q is None else np.asarray(q, dtype=float)
+        state = self.plant.reset(q)
+        self.t0 = state.t
+        pose = self.tip_pose(state.q)
+        self.stiffness = STIFFNESS_MAX.copy()
+        self.task.set_stiffness(self.stiffness)
+        self.task.impedance.integral_gain = np.zeros(6)
+        self.task.set_position_axes(np.ones(6, dtype=bool))
+        self.task.set_target(pose)
+        self.task.reset_force_integral()
+        self.command = Command(pose, self.stiffness.copy())
+        self._start_target = pose.copy()
+        self._tick_in_command = self.interpolation_ticks
+        self.peak_force_n = 0.0
+        self.peak_force_filtered_n = 0.0
+        self._force_window = np.zeros((self.force_window_ticks, 3))
+        self._window_index = 0
+        self.force_true = np.zeros(3)
+        self.force_measured = self._measure_force(state.sensors)
+        self.last_tau = np.zeros(self.scene.robot.na)
+        self.fallbacks = 0
+        return self.observe()
+
+    def reset_to_tip(self, position: np.ndarray, rotation: np.ndarray = HAND_DOWN_ROTATION):
+        """Reset with the peg tip at ``position`` [m] and ``rotation`` (IK, seeded at home)."""
+        q = solve_peg_tip_ik(
+            self.scene, np.asarray(position, float), rotation=rotation, q_init=self.q_home
+        )
+        return self.reset(q)
+
+    @property
+    def time(self) -> float:
+        """Time since the last reset [s]."""
+        return self.plant.t - self.t0
+
+    def tip_pose(self, q: np.ndarray | None = None) -> pin.SE3:
+        """Peg-tip pose (world) at ``q`` (default: the measured configuration)."""
+        q = self.plant.read().q if q is None else q
+        model = self.scene.robot.model
+        pin.framesForwardKinematics(model, self._pdata, q)
+        return self._pdata.oMf[self._tip_frame].copy()
+
+    def true_tip_pose(self) -> pin.SE3:
+        """True peg-tip pose from the plant (world)."""
+        site = self.plant.data.site(self.scene.sites["peg_tip"])
+        return pin.SE3(site.xmat.reshape(3, 3).copy(), site.xpos.copy())
+
+    def observe(self) -> Observation:
+        """The observation a policy gets now."""
+        state = self.plant.read()
+        model = self.scene.robot.model
+        pin.forwardKinematics(model, self._pdata, state.q, state.v)
+        pin.updateFramePlacements(model, self._pdata)
+        pose = self._pdata.oMf[self._tip_frame]
+        twist = pin.getFrameVelocity(
+            model, self._pdata, self._tip_frame, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        ).vector
+        return Observation(
+            t=self.time,
+            position=pose.translation.copy(),
+            rotation=pose.rotation.copy(),
+            velocity=twist.copy(),
+            force=self.force_measured.copy(),
+            stiffness=self.stiffness.copy(),
+            target=self.task.target.copy(),
+            goal=self.goal.copy(),
+        )
+
+    # ------------------------------------------------------------------ commands
+    def apply_command(self, command: Command) -> None:
+        """Validate and take a new command; nothing changes on an error.
+
+        Raises:
+            InvalidInput, InvalidShape: a gain above its limit, negative, non-finite, or a
+                target that is not a ``pin.SE3``.
+        """
+        if not isinstance(command.target, pin.SE3):
+            raise InvalidInput(f"command target must be a pinocchio.SE3, got {command.target!r}")
+        stiffness = bounded_gain(command.stiffness, 6, "stiffness", STIFFNESS_MAX)
+        ki = bounded_gain(command.integral_gain, 6, "integral_gain", INTEGRAL_GAIN_MAX)
+        axes = np.asarray(command.force_axes, dtype=bool)
+        if axes.shape != (6,):
+            raise InvalidShape("force_axes", axes.shape, (6,))
+        force_target = _vector6(command.force_target, "force_target")
+        force_damping = bounded_gain(command.force_damping, 6, "force_damping", None)
+        new_target = not _same_pose(command.target, self.command.target)
+        if new_target:
+            self._start_target = self.task.target.copy()
+            self._tick_in_command = 0
+            self.task.impedance.reset()  # the integral restarts at each new target
+        if not np.array_equal(ki, self.command.integral_gain):
+            self.task.impedance.integral_gain = ki
+        if not np.array_equal(axes, self.command.force_axes):
+            self.task.set_position_axes(~axes)
+            self.task.reset_force_integral()
+        self.task.set_force_target(force_target)
+        self.task.force_damping = force_damping
+        self.command = Command(
+            command.target.copy(), stiffness, ki, axes, force_target, force_damping
+        )
+
+    def step(self, command: Command | None = None) -> Observation:
+        """Apply ``command`` (if given), run one policy period of 1 kHz ticks, observe."""
+        if command is not None:
+            self.apply_command(command)
+        for _ in range(self.ticks_per_step):
+            self.tick()
+        return self.observe()
+
+    def tick(self) -> np.ndarray:
+        """One 1 kHz control tick; returns the applied torque (7,) [N·m]."""
+        state = self.plant.read()
+        # target: straight line / geodesic from the previous target to the commanded one
+        if self._tick_in_command < self.interpolation_ticks:
+            self._tick_in_command += 1
+            s = self._tick_in_command / self.interpolation_ticks
+            self.task.move_target(interpolate_pose(self._start_target, self.command.target, s))
+        # stiffness: rate-limited toward the command (no torque jump)
+        step = self.stiffness_rate * self.control_period_s
+        self.stiffness += np.clip(self.command.stiffness - self.stiffness, -step, step)
+        self.task.set_stiffness(np.clip(self.stiffness, 0.0, STIFFNESS_MAX))
+        self.force_measured = self._measure_force(state.sensors)
+        self.task.set_measured_wrench(np.r_[self.force_measured, 0.0, 0.0, 0.0])
+        result = self.controller.solve(state.q, state.v, state.t)
+        self.fallbacks += int(result.fallback)
+        self.plant.apply(result.tau)
+        self.plant.step()
+        self.last_tau = result.tau
+        self.peak_force_n = max(self.peak_force_n, float(np.linalg.norm(self.force_true)))
+        self._force_window[self._window_index] = self.force_true
+        self._window_index = (self._window_index + 1) % self._force_window.shape[0]
+        average = np.linalg.norm(self._force_window.mean(axis=0))
+        self.peak_force_filtered_n = max(self.peak_force_filtered_n, float(average))
+        return result.tau
+
+    def _measure_force(self, sensors: dict[str, np.ndarray]) -> np.ndarray:
+        """World force the peg applies on the environment: true (kept) and noisy (returned)."""
+        rotation = self._site.xmat.reshape(3, 3)
+        weight = np.array([0.0, 0.0, -self.peg_mass_kg * GRAVITY_M_S2])
+        self.force_true = rotation @ sensors["wrist_force"] + weight
+        if self.force_noise_std_n == 0.0:
+            return self.force_true.copy()
+        return self.force_true + self._rng.normal(0.0, self.force_noise_std_n, 3)
+
+    # ------------------------------------------------------------------ outcome
+    def insertion_depth(self) -> float:
+        """Depth [m] of the true peg tip below the hole entrance (negative above it)."""
+        return self.surface_z - float(self.true_tip_pose().translation[2])
+
+    def lateral_error(self) -> float:
+        """Horizontal distance [m] of the true peg tip from the hole axis."""
+        return float(np.linalg.norm(self.true_tip_pose().translation[:2] - self.hole_position[:2]))
+
+    def is_inserted(self, goal_radius_m: float = 0.005) -> bool:
+        """The true tip is at the insertion depth within ``goal_radius_m`` of the hole axis."""
+        return bool(
+            self.insertion_depth() >= self.insert_depth_m - 1e-4
+            and self.lateral_error() <= goal_radius_m
+        )
+
+
+def interpolate_pose(start: pin.SE3, end: pin.SE3, s: float) -> pin.SE3:
+    """Straight line in position, geodesic in rotation, ``s`` in [0, 1]."""
+    position = (1.0 - s) * start.translation + s * end.translation
+    rotation = start.rotation @ pin.exp3(s * pin.log3(start.rotation.T @ end.rotation))
+    return pin.SE3(rotation, position)
+
+
+def _same_pose(a: pin.SE3, b: pin.SE3, tol: float = 1e-9) -> bool:
+    return bool(
+        np.allclose(a.translation, b.translation, atol=tol, rtol=0)
+        and np.allclose(a.rotation, b.rotation, atol=tol, rtol=0)
+    )
