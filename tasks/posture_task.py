@@ -19,7 +19,9 @@ class PostureTask(JointTask):
     Args:
         robot: the :class:`~wbc.robot.RobotModel`.
         joints: names of the joints to hold (default: all actuated joints).
-        target: ``{joint: position}`` [rad or m]; joints not given keep the model's neutral value.
+        target: ``{joint: position}`` [rad or m]. Without a target, the task holds the
+            configuration it sees at its first tick (a neutral default such as all-zero joints
+            is often a singular, stretched-out pose).
         (others): see :class:`~wbc.tasks.base.MotionTask`.
     """
 
@@ -33,6 +35,7 @@ class PostureTask(JointTask):
         **kwargs,
     ):
         super().__init__(name, robot, joints=joints, **kwargs)
+        self._hold_first = not target
         if target:
             self.set_target(target)
 
@@ -52,4 +55,10 @@ class PostureTask(JointTask):
                     f"task {self.name!r}: target needs {self.dim} values, got shape {new.shape}"
                 )
         self.set_trajectory_point(new)
+        self._hold_first = False
         self._new_target()
+
+    def compute(self, state) -> None:
+        if self._hold_first:
+            self.set_target(state.q[self._iq].copy())
+        super().compute(state)

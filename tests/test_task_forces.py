@@ -49,22 +49,6 @@ WRENCH = np.array([0.1, -0.2, CUBE_MASS * 9.81, 0.002, -0.001, 0.003])
 WRENCH_WEIGHT = 1e3  # makes the regularisation bias (1e-6 / weight) negligible
 
 
-#: proxsuite back-end failures on well-posed problems (see the report; daqp solves them all)
-PROXSUITE_STALLS = pytest.mark.xfail(
-    reason="wbc/solvers.py ProxsuiteSolver: eps_abs=1e-8 is absolute (eps_rel=0); with this cost "
-    "(H eigenvalues 1e-6 .. 3e3) proxsuite stalls at dual residual 7.7e-8 (still at 20000 "
-    "iterations): PROXQP_MAX_ITER_REACHED and the tick falls back; daqp solves it",
-    strict=True,
-)
-PROXSUITE_FALSE_INFEASIBLE = pytest.mark.xfail(
-    reason="wbc/solvers.py ProxsuiteSolver leaves proxsuite's eps_primal_inf at its default 1e-4 "
-    "(eps_dual_inf is set to 1e-16): level 2 of the cascade is declared PROXQP_PRIMAL_INFEASIBLE "
-    "after 1-2 iterations although level 1's solution satisfies it; with eps_primal_inf=1e-12 it "
-    "solves in 10-17 iterations (τ within 2e-6 of τ*)",
-    strict=True,
-)
-
-
 # ---------------------------------------------------------------- TriFinger set-up
 def _tips(robot, q):
     data = robot.model.createData()
@@ -142,7 +126,7 @@ def test_object_wrench_is_realised_inside_the_friction_pyramids(wrench, facets):
     _assert_in_friction_cones(res, contacts, ctrl.state)
 
 
-@pytest.mark.parametrize("solver", [pytest.param("proxsuite", marks=PROXSUITE_STALLS), "daqp"])
+@pytest.mark.parametrize("solver", ["proxsuite", "daqp"])
 def test_object_wrench_mask_selects_rows(solver):
     robot, ctrl, contacts, center = _trifinger_controller(solver=solver)
     task = ObjectWrenchTask(
@@ -282,7 +266,7 @@ def test_torque_weight_1e6_against_a_posture_task_is_solved(solver):
     ("solver", "weight", "tol"),
     [
         ("proxsuite", 1e3, 5e-3),
-        pytest.param("proxsuite", 1e6, 1e-5, marks=PROXSUITE_FALSE_INFEASIBLE),
+        ("proxsuite", 1e6, 1e-5),
         ("daqp", 1e6, 1e-5),
     ],
 )

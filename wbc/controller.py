@@ -101,7 +101,7 @@ class WholeBodyController:
         torque_limits: bool = True,
         joint_limits: bool = True,
         regularization: float = 1e-6,
-        cascade_tolerance: float = 1e-6,
+        cascade_tolerance: float = 1e-7,
         fallback_damping: float = 1.0,
     ):
         if not isinstance(formulation, Formulation):

@@ -98,15 +98,24 @@ class ProxsuiteSolver(QpSolver):
 
     Args:
         eps_abs: absolute tolerance of proxsuite.
+        eps_rel: relative tolerance of proxsuite.
         max_iter: iteration limit.
         tolerance: accepted constraint violation of the returned solution.
     """
 
     name = "proxsuite"
 
-    def __init__(self, *, eps_abs: float = 1e-8, max_iter: int = 1000, tolerance: float = 1e-6):
+    def __init__(
+        self,
+        *,
+        eps_abs: float = 1e-8,
+        eps_rel: float = 1e-10,
+        max_iter: int = 1000,
+        tolerance: float = 1e-6,
+    ):
         super().__init__(tolerance)
         self.eps_abs = float(eps_abs)
+        self.eps_rel = float(eps_rel)
         self.max_iter = int(max_iter)
         self._qp = None
         self._dims: tuple[int, int, int] | None = None
@@ -150,7 +159,12 @@ class ProxsuiteSolver(QpSolver):
         if not warm:
             qp = proxsuite.proxqp.dense.QP(*dims)
             qp.settings.eps_abs = self.eps_abs
-            qp.settings.eps_rel = 0.0
+            # relative tolerance on top of the absolute one: with weights spanning 1e-6..1e6 the
+            # absolute dual residual alone can stall above eps_abs
+            qp.settings.eps_rel = self.eps_rel
+            # proxsuite's default primal-infeasibility threshold (1e-4) declares feasible
+            # cascade levels (bands of width 2e-6) infeasible: be strict
+            qp.settings.eps_primal_inf = 1e-12
             qp.settings.max_iter = self.max_iter
             qp.settings.verbose = False
             # H is positive definite by construction (regularised): the problem can't be
