@@ -405,6 +405,7 @@ class ResetPolicy(Policy):
         self.target_position = obs.position.copy()
         self.target_rotation = obs.rotation.copy()
         self.rising = obs.position[2] < self.min_z - 0.002
+        self.at_home = False
         self._done = False
 
     @property
@@ -413,20 +414,33 @@ class ResetPolicy(Policy):
 
     def __call__(self, obs: Observation) -> Command:
         stiffness = _stiffness(STIFFNESS_MAX[0])
+        surface = self.geometry.surface_z
         if self.rising:
             top = np.r_[self.target_position[:2], self.min_z]
             self.target_position = _toward(self.target_position, top, self.step_m)
-            if obs.position[2] < self.geometry.surface_z:
+            if obs.position[2] < surface:
                 stiffness[:2] = self.inside_stiffness
-            self.rising = obs.position[2] < self.min_z - 0.002
+            # out of the hole and clear of the surface (friction may hold the tip a few mm
+            # below the target): from here a straight line to home stays above the surface
+            target_up = np.linalg.norm(self.target_position - top) < 1e-9
+            clear = obs.position[2] > surface + 0.5 * (self.min_z - surface)
+            self.rising = not (target_up and clear)
             return Command(pin.SE3(self.target_rotation, self.target_position.copy()), stiffness)
-        self.target_position = _toward(self.target_position, self.home.translation, self.step_m)
-        rotation_step = pin.log3(self.target_rotation.T @ self.home.rotation)
-        angle = np.linalg.norm(rotation_step)
-        max_angle = self.max_rotation_step_rad
-        if angle > max_angle:
-            rotation_step *= max_angle / angle
-        self.target_rotation = self.target_rotation @ pin.exp3(rotation_step)
+        if not self.at_home:
+            self.target_position = _toward(self.target_position, self.home.translation, self.step_m)
+            rotation_step = pin.log3(self.target_rotation.T @ self.home.rotation)
+            angle = np.linalg.norm(rotation_step)
+            if angle > self.max_rotation_step_rad:
+                rotation_step *= self.max_rotation_step_rad / angle
+            self.target_rotation = self.target_rotation @ pin.exp3(rotation_step)
+            self.at_home = bool(
+                np.linalg.norm(self.target_position - self.home.translation) < 1e-9 and angle < 1e-9
+            )
+        elif np.linalg.norm(obs.velocity[:3]) < 0.005:  # settled: remove the friction offset
+            offset = self.target_position + 0.6 * (self.home.translation - obs.position)
+            self.target_position = self.home.translation + np.clip(
+                offset - self.home.translation, -0.008, 0.008
+            )
         close = np.linalg.norm(obs.position - self.home.translation) < self.tolerance_m
         self._done = bool(close and np.linalg.norm(obs.velocity[:3]) < 0.01)
         return Command(pin.SE3(self.target_rotation, self.target_position.copy()), stiffness)

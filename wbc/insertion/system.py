@@ -273,6 +273,10 @@ class InsertionSystem:
         self.reset()
 
     # ------------------------------------------------------------------ episode
+    def seed_noise(self, seed: int | None) -> None:
+        """Restart the force-noise generator (``None``: fresh entropy)."""
+        self._rng = np.random.default_rng(seed)
+
     def reset(self, q: np.ndarray | None = None) -> Observation:
         """Put the robot at rest at ``q`` [rad] (default: the home posture above the hole).
 
@@ -280,6 +284,10 @@ class InsertionSystem:
         """
         q = self.q_home if q is None else np.asarray(q, dtype=float)
         state = self.plant.reset(q)
+        # re-adding a task rebuilds the QP solvers: no warm start carried over, so an episode
+        # is reproducible bit for bit (WholeBodyController has no public "forget warm start")
+        self.controller.remove_task(self.posture.name)
+        self.controller.add_task(self.posture, level=2)
         self.t0 = state.t
         pose = self.tip_pose(state.q)
         self.stiffness = STIFFNESS_MAX.copy()

@@ -1,0 +1,131 @@
+"""Panda peg-in-hole system: torque continuity, insertion outcomes, the safe reset, errors.
+
+Short fixed-seed episodes on the plant with joint friction and a noisy wrist force sensor.
+The outcomes asserted are the ones the experiment script measures (see the closing note).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from wbc.errors import InvalidInput
+from wbc.insertion import (
+    Command,
+    HoleGeometry,
+    InsertionSystem,
+    home_pose,
+    make_policy,
+    run_episode,
+    run_reset,
+    sample_start,
+)
+from wbc.models.panda import HAND_DOWN_ROTATION
+
+
+@pytest.fixture(scope="module")
+def system():
+    return InsertionSystem(1.0, seed=0)
+
+
+@pytest.fixture(scope="module")
+def geometry(system):
+    return HoleGeometry.of(system)
+
+
+def _hold(system: InsertionSystem, ticks: int) -> np.ndarray:
+    return np.array([system.tick() for _ in range(ticks)])
+
+
+def test_stiffness_change_keeps_the_torque_continuous(system):
+    """A commanded 200 -> 1000 N/m step on a 2 cm error: the torque ramps, it never jumps."""
+    system.reset()
+    home = home_pose(system)
+    target = pin.SE3(HAND_DOWN_ROTATION, home.translation + np.array([0.02, 0.0, 0.0]))
+    low = np.array([200.0, 200.0, 200.0, 50.0, 50.0, 50.0])
+    system.apply_command(Command(target, low))
+    _hold(system, 200)  # rate limit: 1000 -> 200 N/m takes 16 ms, then settle
+    error_before = np.linalg.norm(target.translation - system.true_tip_pose().translation)
+    assert error_before > 0.005  # friction: the soft spring leaves a large error
+    tau_before = _hold(system, 30)
+    system.apply_command(Command(target, np.r_[np.full(3, 1000.0), np.full(3, 50.0)]))
+    tau_after = _hold(system, 40)
+    assert system.stiffness[0] == pytest.approx(1000.0)
+    steady_jump = np.max(np.abs(np.diff(tau_before, axis=0)))
+    change_jump = np.max(np.abs(np.diff(np.vstack([tau_before[-1:], tau_after]), axis=0)))
+    # an unramped step would add (1000 - 200) N/m * error at the tip, > 4 N: ~2 N·m on joint 2
+    step_force_n = 800.0 * error_before
+    assert step_force_n > 4.0
+    assert change_jump < 0.5, f"max |Δτ| per tick {change_jump:.3f} N·m across the change"
+    assert steady_jump < 0.1
+    # and the stiffer spring does pull: the error shrinks
+    error_after = np.linalg.norm(target.translation - system.true_tip_pose().translation)
+    assert error_after < error_before
+
+
+def test_hybrid_inserts_at_1mm_from_a_straight_start(system, geometry):
+    start = sample_start("straight", geometry, np.random.default_rng(0))
+    result = run_episode(system, make_policy("hybrid", geometry), start, time_limit_s=4.0)
+    assert result.success, result
+    assert result.final_depth_mm >= 29.9
+    assert result.time_s < 3.0
+    assert result.peak_force_10ms_n < 20.0
+
+
+def test_pd_at_1mm_sticks_on_the_rim(system, geometry):
+    """Measured: with fixed gains the friction offset (~2 mm at 1000 N/m) exceeds the 0.5 mm
+    gap, the peg lands on the rim and stays there (pushing ~30 N)."""
+    start = sample_start("straight", geometry, np.random.default_rng(0))
+    result = run_episode(system, make_policy("pd", geometry), start, time_limit_s=2.0)
+    assert not result.success
+    assert abs(result.final_depth_mm) < 0.5  # on the surface, not in the hole
+    assert result.final_lateral_mm > 0.5  # beside the hole axis by more than the gap
+
+
+def test_reset_returns_home_from_inside_the_hole(system, geometry):
+    depth = 0.02
+    position = geometry.hole_position - np.array([0.0, 0.0, depth])
+    system.reset_to_tip(position)
+    assert system.insertion_depth() == pytest.approx(depth, abs=1e-6)
+    report = run_reset(system, record=True)
+    assert report["done"], report
+    assert report["final_error_m"] < 0.003
+    heights = np.array(report["heights_m"])
+    laterals = np.array(report["laterals_m"])
+    # straight up first: while in the hole the tip stays within the clearance of the axis ...
+    in_hole = heights < 0.0
+    assert in_hole.sum() >= 1
+    gap_m = geometry.gap
+    assert np.all(laterals[in_hole] <= np.sqrt(2.0) * gap_m + 1e-4)
+    # ... and once out it never comes back down below 5 mm above the surface
+    out = np.flatnonzero(heights > 0.005)[0]
+    assert heights[out:].min() > 0.005
+
+
+def test_reset_returns_home_from_below_the_surface(system, geometry):
+    start = sample_start("below", geometry, np.random.default_rng(3))
+    system.reset_to_tip(*start)
+    assert system.true_tip_pose().translation[2] < geometry.surface_z
+    system.peak_force_n = 0.0
+    report = run_reset(system, record=True)
+    assert report["done"], report
+    assert report["final_error_m"] < 0.003
+    # never touched the base: the true wrist force stays at the peg's inertial load
+    assert system.peak_force_n < 2.0
+
+
+def test_bad_inputs_name_the_choices(system, geometry):
+    with pytest.raises(InvalidInput, match=r"clearance_mm 2.0 .*0.5, 1.0, 5.0"):
+        InsertionSystem(2.0)
+    with pytest.raises(InvalidInput, match=r"unknown policy 'foo'.*hybrid"):
+        make_policy("foo", geometry)
+    with pytest.raises(InvalidInput, match=r"unknown scenario 'bar'.*below"):
+        sample_start("bar", geometry, np.random.default_rng(0))
+    system.reset()
+    before = system.command
+    with pytest.raises(InvalidInput, match="stiffness must be <="):
+        system.apply_command(Command(home_pose(system), np.full(6, 2000.0)))
+    with pytest.raises(InvalidInput, match="integral_gain must be <="):
+        system.apply_command(Command(home_pose(system), np.full(6, 40.0), np.full(6, 50.0)))
+    assert system.command is before  # nothing half-applied
