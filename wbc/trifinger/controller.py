@@ -1,0 +1,392 @@
+"""The TriFinger grasp controller: one inverse-dynamics QP per tick.
+
+Decision vector ``x = [q̈ (9); λ (3 per finger in contact)]``, λ the force of the object on
+each fingertip (world frame). Always in the QP: the torque limits (±0.396 N·m), the joint
+limits, and one position task per fingertip (``FrameTask.position``). In contact:
+
+* **holistic grasp** (:attr:`GraspMode.QP`): each contact's force lies in its friction cone on
+  the object face (inner pyramid, ``friction_mu``) with a normal force in
+  ``[min_normal_force_N, max_normal_force_N]`` (force closure); an
+  :class:`~wbc.tasks.ObjectWrenchTask` asks ``−G λ = w*`` with the object-level command
+
+  .. math:: w^* = \\begin{bmatrix} m (a^* + g e_z) \\\\ I α^* \\end{bmatrix},\\quad
+     a^* = a_{ref} + K_p e_p + K_d ė_p + K_i ∫ e_p,\\quad α^* = K_R e_R + K_ω ė_R
+
+  (``e_R`` the axis-angle orientation error), and a :class:`~wbc.tasks.SqueezeForceTask`
+  sets the internal forces to ``squeeze_force_N`` per contact. The fingertip tasks keep the
+  grasp shape: their references move with the object (``a_tip = a* + α* × r`` plus a PD on
+  the tip's place on the object).
+* **superposition baseline** (:attr:`GraspMode.SUPERPOSITION`): the original approach as fixed
+  task references: each fingertip task is a PID on the object position error (the same error
+  for every tip) and a :class:`~wbc.tasks.ContactForceTask` fixes each contact force to a
+  constant inward push ``sp_inward_force_N`` along the face normal. No object model, no
+  gravity compensation of the object, no moments.
+
+All tasks are on one priority level (weighted), so a tick is one QP.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields
+from enum import Enum
+
+import numpy as np
+import pinocchio as pin
+
+from wbc.constraints import TorqueLimits
+from wbc.contacts import PointContact
+from wbc.control import PD
+from wbc.controller import WholeBodyController
+from wbc.errors import InvalidInput
+from wbc.grasp import grasp_matrix, internal_force_projector
+from wbc.pid import PID, ClippedIntegral
+from wbc.result import SolveResult
+from wbc.tasks import ContactForceTask, FrameTask, ObjectWrenchTask, SqueezeForceTask
+
+__all__ = [
+    "GraspMode",
+    "Gains",
+    "TriFingerController",
+    "SurfaceWrenchTask",
+    "SurfaceSqueezeTask",
+    "GRAVITY_MPS2",
+    "cross",
+]
+
+GRAVITY_MPS2 = 9.81
+
+
+class GraspMode(Enum):
+    """How the fingers hold and move the object."""
+
+    QP = "qp"  #: holistic: contact forces in the QP, object wrench through the grasp matrix
+    SUPERPOSITION = "superposition"  #: fingertip PID + constant inward force
+
+
+@dataclass
+class Gains:
+    """Gains and thresholds of the controller and the primitives (all tunable).
+
+    Units: stiffnesses of acceleration tasks [1/s²], dampings [1/s], integral gains [1/s³],
+    forces [N].
+    """
+
+    tip_kp: float = 300.0  #: free fingertip motion [1/s²]
+    tip_kd: float = 35.0  #: [1/s]
+    hold_kp: float = 5.0  #: fingertip on its place on the object [1/s²]
+    hold_kd: float = 10.0  #: [1/s]
+    object_kp_xy: float = 80.0  #: object position [1/s²]
+    object_kp_z: float = 100.0  #: [1/s²]
+    object_kd_xy: float = 16.0  #: [1/s]
+    object_kd_z: float = 18.0  #: [1/s]
+    object_ki_xy: float = 60.0  #: [1/s³]
+    object_ki_z: float = 80.0  #: [1/s³]
+    object_integral_limit_ms: float = 0.01  #: bound of the error integral [m·s]
+    rotation_kp: float = 1500.0  #: object orientation [1/s²]
+    rotation_kd: float = 60.0  #: [1/s]
+    min_normal_force_N: float = 0.3
+    max_normal_force_N: float = 6.0
+    squeeze_force_N: float = 1.0
+    friction_mu: float = 0.6  #: friction coefficient of the cones in the QP (the plant has 0.8)
+    touch_threshold_N: float = 0.1  #: fingertip sensor level that means contact
+    wrench_weight: float = 100.0
+    squeeze_weight: float = 1.0
+    tip_weight: float = 1.0
+    sp_kp: float = 400.0  #: superposition: fingertip PID on the object error [1/s²]
+    sp_ki: float = 600.0  #: [1/s³]
+    sp_kd: float = 30.0  #: [1/s]
+    sp_integral_limit_ms: float = 0.02  #: [m·s]
+    sp_inward_force_N: float = 1.2
+    object_speed_mps: float = 0.15  #: speed of the object reference trajectory
+    tip_speed_mps: float = 0.4  #: speed of the free fingertip trajectories
+    rotation_speed_radps: float = 1.5  #: speed of the orientation reference
+
+    def replace(self, **changes: float) -> Gains:
+        """A copy with some values changed (unknown names raise, listing the valid ones)."""
+        names = {f.name for f in fields(self)}
+        bad = sorted(set(changes) - names)
+        if bad:
+            raise InvalidInput(f"unknown gains {bad}; valid names: {sorted(names)}")
+        return Gains(**{**asdict(self), **changes})
+
+
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a × b`` of two (3,) vectors (np.cross is slow on single vectors)."""
+    return np.array(
+        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    )
+
+
+def _set_tip_target(task: FrameTask, position, velocity=None, acceleration=None) -> None:
+    """Move a position task's target (3,) [m] with velocity [m/s] and acceleration [m/s²].
+
+    Writes the task's public target attributes in place (the PD task controller has no state
+    to reset): ``FrameTask.set_position_target`` costs ~30 µs a call.
+    """
+    task.target.translation = position
+    task.target_velocity[:3] = 0.0 if velocity is None else velocity
+    task.target_acceleration[:3] = 0.0 if acceleration is None else acceleration
+
+
+def _surface_points(state, contacts, radius: float) -> np.ndarray:
+    """(n, 3) contact points on the object surface: tip centre − radius · outward normal."""
+    return np.array([state.position(c.frame) - radius * c.normal for c in contacts])
+
+
+class SurfaceWrenchTask(ObjectWrenchTask):
+    """:class:`ObjectWrenchTask` with the forces applied on the object's surface.
+
+    The contact frames are the fingertip *centres*; the forces act ``tip_radius`` further in,
+    where the sphere touches the face. Tangential forces have a moment arm there that differs
+    by ``tip_radius`` from the one at the centre: this task uses the surface points.
+    """
+
+    def __init__(self, name, contacts: list[PointContact], tip_radius: float, **kwargs):
+        super().__init__(name, [c.name for c in contacts], **kwargs)
+        self._contacts = list(contacts)
+        self.tip_radius = float(tip_radius)
+
+    def grasp_matrix(self, state) -> np.ndarray:
+        return grasp_matrix(_surface_points(state, self._contacts, self.tip_radius), self.center)
+
+
+class SurfaceSqueezeTask(SqueezeForceTask):
+    """:class:`SqueezeForceTask` whose internal-force projector uses the surface points."""
+
+    def __init__(self, name, contacts: list[PointContact], tip_radius: float, **kwargs):
+        super().__init__(name, [c.name for c in contacts], **kwargs)
+        self._contacts = list(contacts)
+        self.tip_radius = float(tip_radius)
+
+    def compute_force_rows(self, ctx):
+        layout = ctx.layout
+        points = _surface_points(ctx.state, self._contacts, self.tip_radius)
+        P = internal_force_projector(grasp_matrix(points, self.center))
+        pattern = self.normal_force * np.concatenate([c.normal for c in self._contacts])
+        A = np.zeros((self.dim, layout.n_forces))
+        for i, c in enumerate(self._contacts):
+            A[:, layout.force_slice_in_lambda(c.name)] = P[:, 3 * i : 3 * i + 3]
+        return A, P @ pattern
+
+
+class TriFingerController:
+    """Fingertip tasks, fingertip contacts and the object wrench of the TriFinger, in one QP.
+
+    Args:
+        scene: the TriFinger scene (``build_trifinger``).
+        mode: :class:`GraspMode`.
+        gains: :class:`Gains`.
+        dt: control period [s].
+
+    Use: each tick set the references with :meth:`set_free_targets` (no contact) or
+    :meth:`set_grasp_references` (after :meth:`grasp`), then :meth:`solve`.
+    """
+
+    def __init__(
+        self,
+        scene,
+        mode: GraspMode = GraspMode.QP,
+        gains: Gains | None = None,
+        *,
+        dt: float = 0.001,
+    ):
+        if not isinstance(mode, GraspMode):
+            raise InvalidInput(
+                f"mode must be a GraspMode, one of {[m.value for m in GraspMode]}, got {mode!r}"
+            )
+        self.scene = scene
+        self.robot = scene.robot
+        self.mode = mode
+        self.gains = gains if gains is not None else Gains()
+        self.dt = float(dt)
+        obj = scene.objects.get("object")
+        if obj is None:
+            raise InvalidInput("the scene has no object (build_trifinger(object='none'))")
+        self.object_mass = float(scene.params[f"{obj}_mass_kg"])
+        self.object_inertia = np.diag(scene.params[f"{obj}_inertia_kgm2"])
+        self.object_half_sizes = 0.5 * np.array(scene.params[f"{obj}_size_m"])
+        self.tip_radius = float(scene.params["tip_radius_m"])
+        self.frames = [scene.frames[f"fingertip{i}"] for i in range(3)]
+        limit = float(scene.params["torque_limit_Nm"])
+        self.wbc = WholeBodyController(self.robot, dt=dt, torque_limits=False)
+        self.wbc.add_constraint(
+            TorqueLimits(self.robot, dict.fromkeys(self.robot.joint_names, limit))
+        )
+        g = self.gains
+        self.tip_tasks = [
+            FrameTask.position(f"tip{i}", frame, kp=g.tip_kp, kd=g.tip_kd, weight=g.tip_weight)
+            for i, frame in enumerate(self.frames)
+        ]
+        for task in self.tip_tasks:
+            self.wbc.add_task(task, level=1)
+        self.contacts = [
+            PointContact(
+                f"contact{i}",
+                frame,
+                mu=g.friction_mu,
+                min_normal_force=g.min_normal_force_N,
+                max_normal_force=g.max_normal_force_N,
+                rigid=False,
+            )
+            for i, frame in enumerate(self.frames)
+        ]
+        self.fingers: tuple[int, ...] = ()
+        self._force_tasks: list = []
+        self.wrench_task: ObjectWrenchTask | None = None
+        self.squeeze_task: SqueezeForceTask | None = None
+        self.object_pid = PID(
+            np.array([g.object_kp_xy, g.object_kp_xy, g.object_kp_z]),
+            np.array([g.object_ki_xy, g.object_ki_xy, g.object_ki_z]),
+            np.array([g.object_kd_xy, g.object_kd_xy, g.object_kd_z]),
+            dim=3,
+            integral_limit=g.object_integral_limit_ms,
+        )
+        self.sp_integral = ClippedIntegral(3, g.sp_integral_limit_ms)
+        #: the last commanded object wrench [N; N·m] (world, about the object centre)
+        self.wrench_command = np.zeros(6)
+        self._set_tip_gains(g.tip_kp, g.tip_kd)
+
+    # ------------------------------------------------------------------ structure
+    def _set_tip_gains(self, kp: float, kd: float) -> None:
+        for task in self.tip_tasks:
+            task.controller = PD(kp, kd, dim=3)
+
+    def release(self) -> None:
+        """Remove every contact and force task (free fingertip motion)."""
+        for task in self._force_tasks:
+            self.wbc.remove_task(task.name)
+        self._force_tasks = []
+        self.wrench_task = self.squeeze_task = None
+        for i in self.fingers:
+            self.wbc.remove_contact(self.contacts[i].name)
+        self.fingers = ()
+        self._set_tip_gains(self.gains.tip_kp, self.gains.tip_kd)
+
+    def grasp(self, fingers: tuple[int, ...], normals_world: np.ndarray) -> None:
+        """Activate the contacts of ``fingers`` with outward face normals (n, 3) (world)."""
+        self.release()
+        g = self.gains
+        for i, n in zip(fingers, normals_world, strict=True):
+            self.contacts[i].set_normal(n)
+            self.wbc.add_contact(self.contacts[i])
+        self.fingers = tuple(fingers)
+        names = [self.contacts[i].name for i in fingers]
+        if self.mode is GraspMode.QP:
+            active = [self.contacts[i] for i in fingers]
+            self.wrench_task = SurfaceWrenchTask(
+                "object_wrench", active, self.tip_radius, weight=g.wrench_weight
+            )
+            self.squeeze_task = SurfaceSqueezeTask(
+                "squeeze",
+                active,
+                self.tip_radius,
+                normal_force=g.squeeze_force_N,
+                weight=g.squeeze_weight,
+            )
+            self._force_tasks = [self.wrench_task, self.squeeze_task]
+        else:
+            self._force_tasks = [
+                ContactForceTask(f"push{i}", n) for i, n in zip(fingers, names, strict=True)
+            ]
+        for task in self._force_tasks:
+            self.wbc.add_task(task, level=1)
+        self.object_pid.reset()
+        self.sp_integral.reset()
+        self._set_tip_gains(g.hold_kp, g.hold_kd)
+
+    # ------------------------------------------------------------------ references
+    def set_free_targets(self, positions, velocities=None, accelerations=None, fingers=None):
+        """Fingertip position targets (3, 3) [m] (and velocities [m/s], accelerations [m/s²])."""
+        fingers = range(3) if fingers is None else fingers
+        for i in fingers:
+            _set_tip_target(
+                self.tip_tasks[i],
+                positions[i],
+                None if velocities is None else velocities[i],
+                None if accelerations is None else accelerations[i],
+            )
+
+    def object_wrench(self, t: float, estimate, reference) -> np.ndarray:
+        """The holistic object command ``w*`` (6,) [N; N·m] and the object accelerations.
+
+        Args:
+            t: time [s].
+            estimate: object estimate with ``position``, ``rotation``, ``velocity``,
+                ``angular_velocity``.
+            reference: object reference with ``position``, ``velocity``, ``acceleration``,
+                ``rotation``, ``angular_velocity``.
+        """
+        g = self.gains
+        e_p = reference.position - estimate.position
+        e_v = reference.velocity - estimate.velocity
+        acc = self.object_pid(t, e_p, e_v, reference.acceleration)
+        e_r = pin.log3(reference.rotation @ estimate.rotation.T)
+        alpha = g.rotation_kp * e_r + g.rotation_kd * (
+            reference.angular_velocity - estimate.angular_velocity
+        )
+        wrench = np.empty(6)
+        wrench[:3] = self.object_mass * acc
+        wrench[2] += self.object_mass * GRAVITY_MPS2
+        wrench[3:] = self.object_inertia_world(estimate.rotation) @ alpha
+        return wrench, acc, alpha
+
+    def object_inertia_world(self, rotation: np.ndarray) -> np.ndarray:
+        return rotation @ self.object_inertia @ rotation.T
+
+    def set_grasp_references(self, t: float, estimate, reference, tips_world, normals_world):
+        """References of one tick in contact.
+
+        Args:
+            t: time [s].
+            estimate: the object estimate (see :meth:`object_wrench`).
+            reference: the object reference (see :meth:`object_wrench`).
+            tips_world: (n, 3) where the fingers in contact belong on the object [m].
+            normals_world: (n, 3) outward face normals at those places.
+        """
+        self.set_normals(normals_world)
+        r = tips_world - estimate.position
+        if self.mode is GraspMode.QP:
+            wrench, acc, alpha = self.object_wrench(t, estimate, reference)
+            self.wrench_command = wrench
+            self.wrench_task.set_object_center(estimate.position)
+            self.wrench_task.set_target(wrench)
+            self.squeeze_task.set_object_center(estimate.position)
+            omega = estimate.angular_velocity
+            for k, i in enumerate(self.fingers):
+                # the tips move with the object; the rotation's feedforward is left out (when
+                # the object does not turn as commanded it would press the tips against it)
+                a_tip = acc + cross(omega, cross(omega, r[k]))
+                v_tip = estimate.velocity + cross(omega, r[k])
+                _set_tip_target(self.tip_tasks[i], tips_world[k], v_tip, a_tip)
+        else:
+            g = self.gains
+            e_p = reference.position - estimate.position
+            integral = self.sp_integral.update(t, e_p)
+            a_ff = g.sp_kp * e_p + g.sp_ki * integral
+            for k, i in enumerate(self.fingers):
+                # the tip holds its place on the object, damped; the PID on the object error
+                # (the same for every tip) moves it
+                _set_tip_target(self.tip_tasks[i], tips_world[k], None, a_ff)
+            for task, n in zip(self._force_tasks, normals_world, strict=True):
+                task.set_target(g.sp_inward_force_N * n)
+            self.wrench_command = np.zeros(6)
+
+    def set_normals(self, normals_world: np.ndarray) -> None:
+        """Outward face normals (n, 3) of the contacts (updated when they turned > 0.5 mrad)."""
+        for i, n in zip(self.fingers, normals_world, strict=True):
+            contact = self.contacts[i]
+            if float(n @ contact.normal) < 1.0 - 1.25e-7:
+                contact.set_normal(n)
+
+    def solve(self, q: np.ndarray, v: np.ndarray, t: float) -> SolveResult:
+        """One QP: joint torques (9,) [N·m] in ``result.tau`` (always finite)."""
+        return self.wbc.solve(q, v, t)
+
+    def realised_wrench(self, result: SolveResult, center: np.ndarray) -> np.ndarray:
+        """``−G λ`` (6,) of a solution: the wrench its contact forces put on the object."""
+        if not self.fingers:
+            return np.zeros(6)
+        state = self.wbc.state
+        points = np.array([state.position(self.frames[i]) for i in self.fingers])
+        lam = np.concatenate([result.forces[self.contacts[i].name] for i in self.fingers])
+        return -grasp_matrix(points, center) @ lam

@@ -1,0 +1,167 @@
+"""Object state estimate from the camera and, while grasped, from the fingertips.
+
+The camera gives the pose at 10 Hz, 90 ms late, noisy. While the object is held, it moves with
+the fingertips, which the controller knows at every tick from the joint encoders. The estimate is
+then ``fingertip frame (now) ∘ offset``, where the offset between the fingertip frame and the
+object is learnt from the camera: each new camera sample is compared with the fingertip frame
+*at the sample's capture time* (a short history is kept), and the offset moves towards it by
+``filter_gain``. Velocities come from the fingertip velocities (a rigid-body fit).
+
+Fingertip frame: origin at the mean of the fingertips in contact; with three contacts its axes
+come from the contact triangle, with two the orientation is the camera's (low-pass filtered).
+
+Free object (not grasped): the camera pose, low-pass filtered (the object is at rest), zero
+velocity. With an ideal camera (no noise, no delay, a sample every tick) and ``filter_gain = 1``
+the estimate is the true pose.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from wbc.errors import InvalidInput
+
+from .controller import cross
+
+__all__ = ["ObjectEstimate", "ObjectEstimator"]
+
+
+@dataclass
+class ObjectEstimate:
+    """Position (3,) [m], rotation (3, 3), velocity (3,) [m/s], angular velocity (3,) [rad/s]."""
+
+    position: np.ndarray
+    rotation: np.ndarray
+    velocity: np.ndarray
+    angular_velocity: np.ndarray
+
+
+def _quat_to_rotation(quat_wxyz: np.ndarray) -> np.ndarray:
+    w, x, y, z = quat_wxyz
+    return pin.Quaternion(w, x, y, z).normalized().toRotationMatrix()
+
+
+def _triangle_frame(tips: np.ndarray) -> np.ndarray:
+    """(3, 3) rotation of a frame attached to three points."""
+    a = tips[1] - tips[0]
+    a /= np.linalg.norm(a)
+    n = np.cross(a, tips[2] - tips[0])
+    n /= np.linalg.norm(n)
+    return np.column_stack([a, np.cross(n, a), n])
+
+
+def _blend_rotation(r_old: np.ndarray, r_new: np.ndarray, gain: float) -> np.ndarray:
+    return r_old @ pin.exp3(gain * pin.log3(r_old.T @ r_new))
+
+
+class ObjectEstimator:
+    """Fuse camera samples with fingertip kinematics.
+
+    Args:
+        filter_gain: in (0, 1]: how far each new camera sample moves the estimate.
+        history_s: how long fingertip frames are kept for delayed samples [s].
+    """
+
+    def __init__(self, filter_gain: float = 1.0, history_s: float = 0.5):
+        if not (0.0 < filter_gain <= 1.0):
+            raise InvalidInput(f"filter_gain must be in (0, 1], got {filter_gain!r}")
+        self.filter_gain = float(filter_gain)
+        self.history_s = float(history_s)
+        self.reset()
+
+    def reset(self) -> None:
+        self._stamp = -np.inf
+        self._history: deque[tuple[float, np.ndarray, np.ndarray]] = deque()
+        self._fingers: tuple[int, ...] = ()
+        self._free_p: np.ndarray | None = None
+        self._free_R = np.eye(3)
+        self._off_p = np.zeros(3)
+        self._off_R = np.eye(3)
+        self.estimate = ObjectEstimate(np.zeros(3), np.eye(3), np.zeros(3), np.zeros(3))
+
+    def _tip_frame(self, tips: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        centre = tips.mean(axis=0)
+        rot = _triangle_frame(tips) if len(tips) == 3 else self._free_R
+        return centre, rot
+
+    def set_grasp(self, fingers: tuple[int, ...], tips: np.ndarray, t: float) -> None:
+        """Start (or end, with ``()``) a grasp with the fingertips (3, 3) [m] at time t [s]."""
+        self._fingers = tuple(fingers)
+        self._history.clear()
+        if fingers:
+            centre, rot = self._tip_frame(tips[list(fingers)])
+            est = self.estimate
+            self._off_p = rot.T @ (est.position - centre)
+            self._off_R = rot.T @ est.rotation
+            self._history.append((t, centre, rot))
+
+    @property
+    def grasped(self) -> bool:
+        return bool(self._fingers)
+
+    def update(
+        self,
+        t: float,
+        camera: tuple[np.ndarray, np.ndarray, float],
+        tips: np.ndarray,
+        tip_velocities: np.ndarray,
+    ) -> ObjectEstimate:
+        """The estimate at time ``t`` [s] from the camera output ``(position, quat wxyz, stamp)``
+        and the fingertip positions (3, 3) [m] and velocities (3, 3) [m/s]."""
+        p_cam, q_cam, stamp = camera
+        new = stamp > self._stamp
+        k = self.filter_gain
+        if new:
+            self._stamp = stamp
+            r_cam = _quat_to_rotation(q_cam)
+            if self._free_p is None:
+                self._free_p, self._free_R = p_cam.copy(), r_cam
+            else:
+                self._free_p = self._free_p + k * (p_cam - self._free_p)
+                self._free_R = _blend_rotation(self._free_R, r_cam, k)
+        if not self._fingers:
+            self.estimate = ObjectEstimate(
+                self._free_p.copy(), self._free_R.copy(), np.zeros(3), np.zeros(3)
+            )
+            return self.estimate
+        f = list(self._fingers)
+        centre, rot = self._tip_frame(tips[f])
+        self._history.append((t, centre, rot))
+        while self._history and self._history[0][0] < t - self.history_s:
+            self._history.popleft()
+        if new:
+            _, c_then, r_then = self._at(stamp)
+            off_p = r_then.T @ (p_cam - c_then)
+            self._off_p = self._off_p + k * (off_p - self._off_p)
+            if len(f) == 3:
+                self._off_R = _blend_rotation(self._off_R, r_then.T @ _quat_to_rotation(q_cam), k)
+        position = centre + rot @ self._off_p
+        rotation = rot @ self._off_R if len(f) == 3 else self._free_R
+        v_tips = tip_velocities[f]
+        v_mean = v_tips.mean(axis=0)
+        omega = np.zeros(3)
+        if len(f) == 3:
+            r = tips[f] - centre
+            # v_i − v̄ = ω × r_i = −[r_i]× ω, least squares
+            A = np.concatenate([_neg_skew(ri) for ri in r])
+            omega = np.linalg.lstsq(A, (v_tips - v_mean).reshape(-1), rcond=None)[0]
+        velocity = v_mean + cross(omega, position - centre)
+        self.estimate = ObjectEstimate(position, rotation, velocity, omega)
+        return self.estimate
+
+    def _at(self, stamp: float):
+        """The history entry closest to ``stamp`` (newest first: the usual case is recent)."""
+        best = self._history[-1]
+        for entry in reversed(self._history):
+            if abs(entry[0] - stamp) > abs(best[0] - stamp):
+                break
+            best = entry
+        return best
+
+
+def _neg_skew(r: np.ndarray) -> np.ndarray:
+    return -np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])

@@ -1,0 +1,310 @@
+"""The TriFinger state machine: Reset → Align → Lower → Into → Goal (→ Place → Reset ...).
+
+* **Reset**: fingers up to their home positions, well above the object; contacts off.
+* **Align**: choose the grasp (:func:`~wbc.trifinger.grasp.plan_grasp`), fingertips to points
+  above and outside the contact points.
+* **Lower**: down to the contact height, still outside the faces.
+* **Into**: contacts on (force variables with friction cones and a minimum normal force, or the
+  constant inward force of the baseline); the tips press towards the object centre until the
+  fingertip sensors of every finger in contact trip (force closure).
+* **Goal**: the object follows a reference from its pose to the primitive's goal pose.
+* **Place** (between the primitives of a rotation decomposition): the object goes down to the
+  table, the fingers let go, and the machine starts over at Reset for the next primitive.
+
+Timeouts of every state, a dropped object (the fingertip sensors lose the object for
+``drop_time_s``) or a lost grasp go back to Reset, which re-plans from the object's pose.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from wbc.fsm import State, StateMachine
+from wbc.models.trifinger import HOME_CONFIGURATION
+
+from .benchmark import Pose
+from .controller import GraspMode, TriFingerController
+from .estimator import ObjectEstimator
+from .grasp import GraspPlan, plan_grasp
+from .primitives import MinJerk, PoseReference, Primitive, decompose_rotation
+
+__all__ = ["TriFingerSystem", "STATES"]
+
+STATES = ("reset", "align", "lower", "into", "goal", "place")
+_CLEARANCE_M = 0.025  # pre-grasp distance of the tip surface from the face [m]
+_ABOVE_M = 0.03  # height of the align points above the object's top [m]
+_PRESS_M = 0.012  # how far inside the face the Into targets are [m]
+_LIFT_M = 0.015  # the object travels this much above the higher of start and goal [m]
+
+
+def _quat_to_rotation(q: np.ndarray) -> np.ndarray:
+    return pin.Quaternion(q[0], q[1], q[2], q[3]).normalized().toRotationMatrix()
+
+
+class TriFingerSystem:
+    """Controller + estimator + state machine for one episode.
+
+    Args:
+        scene: the TriFinger scene.
+        goal: the goal pose.
+        level: benchmark level (level 4 uses the rotation decomposition).
+        mode: :class:`GraspMode`.
+        gains: controller gains.
+        filter_gain: the estimator's camera filter gain (1 for an ideal camera).
+        drop_time_s: lost contact for this long in Goal = a dropped object [s].
+    """
+
+    def __init__(
+        self,
+        scene,
+        goal: Pose,
+        level: int,
+        mode: GraspMode = GraspMode.QP,
+        gains=None,
+        *,
+        filter_gain: float = 1.0,
+        drop_time_s: float = 0.2,
+        dt: float = 0.001,
+    ):
+        self.scene = scene
+        self.level = int(level)
+        self.goal = goal
+        self.goal_rotation = _quat_to_rotation(goal.quaternion)
+        self.ctrl = TriFingerController(scene, mode, gains, dt=dt)
+        self.gains = self.ctrl.gains
+        self.estimator = ObjectEstimator(filter_gain)
+        self.drop_time_s = float(drop_time_s)
+        model = scene.robot.model
+        self._model, self._data = model, model.createData()
+        self._tip_ids = [scene.robot.frame_id(f) for f in self.ctrl.frames]
+        pin.framesForwardKinematics(model, self._data, HOME_CONFIGURATION)
+        self.home_tips = np.array([self._data.oMf[f].translation.copy() for f in self._tip_ids])
+        self.tips = self.home_tips.copy()
+        self.tip_velocities = np.zeros((3, 3))
+        self.touch = np.zeros(3)
+        self.t = 0.0
+        self.plan: GraspPlan | None = None
+        self.primitives: list[Primitive] = []
+        self.result = None
+        self.events: list[str] = []
+        self._traj: MinJerk | None = None
+        self._ref: PoseReference | None = None
+        self._last_touch_t = 0.0
+        self._touch_since: float | None = None
+        self._held_since: float | None = None
+        s = {
+            "reset": State(3.0, on_enter=self._enter_reset, on_update=self._update_free),
+            "align": State(3.0, on_enter=self._enter_align, on_update=self._update_free),
+            "lower": State(2.0, on_enter=self._enter_lower, on_update=self._update_free),
+            "into": State(2.0, on_enter=self._enter_into, on_update=self._update_into),
+            "goal": State(None, on_enter=self._enter_goal, on_update=self._update_goal),
+            "place": State(4.0, on_enter=self._enter_place, on_update=self._update_goal),
+        }
+        self.fsm = StateMachine(s, "reset")
+        self.fsm.add_transition("reset", "align", self._reset_done, reason="fingers up")
+        self.fsm.add_transition("align", "lower", self._traj_done, reason="above the faces")
+        self.fsm.add_transition("lower", "into", self._traj_done, reason="at the faces")
+        self.fsm.add_transition("into", "goal", self._closed, reason="sensors tripped")
+        self.fsm.add_transition("goal", "place", self._primitive_done, reason="primitive done")
+        self.fsm.add_transition("place", "reset", self._placed, reason="placed")
+
+    # ------------------------------------------------------------------ per tick
+    def step(self, t: float, q: np.ndarray, v: np.ndarray, sensors: dict, camera) -> np.ndarray:
+        """One control tick: estimate, state machine, QP. Returns the torques (9,) [N·m]."""
+        self.t = t
+        m, d = self._model, self._data
+        pin.forwardKinematics(m, d, q, v)
+        pin.updateFramePlacements(m, d)
+        lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        for k, f in enumerate(self._tip_ids):
+            self.tips[k] = d.oMf[f].translation
+            self.tip_velocities[k] = pin.getFrameVelocity(m, d, f, lwa).linear
+        self.touch = np.array([sensors[f"fingertip{i}_touch"][0] for i in range(3)])
+        self.estimator.update(t, camera, self.tips, self.tip_velocities)
+        self.fsm.step(t, self)
+        self.result = self.ctrl.solve(q, v, t)
+        return self.result.tau
+
+    @property
+    def state(self) -> str:
+        return self.fsm.state
+
+    # ------------------------------------------------------------------ helpers
+    def _object_rotation(self) -> np.ndarray:
+        return self.estimator.estimate.rotation
+
+    def _update_free(self, _ctx=None) -> None:
+        p, v, a = self._traj(self.t)
+        self.ctrl.set_free_targets(p, v, a)
+
+    def _traj_done(self, _ctx=None) -> bool:
+        return self._traj is not None and self._traj.done(self.t)
+
+    def _current_primitive(self) -> Primitive:
+        return self.primitives[0]
+
+    def _make_primitives(self) -> None:
+        est = self.estimator.estimate
+        if self.level == 4:
+            half = self.ctrl.object_half_sizes
+            self.primitives = decompose_rotation(
+                est.rotation,
+                self.goal.position,
+                self.goal_rotation,
+                lift_height_m=float(np.linalg.norm(half)) + 0.012,
+            )
+        else:
+            self.primitives = [Primitive("goal", self.goal.position, est.rotation, None, False)]
+
+    # ------------------------------------------------------------------ states
+    def _enter_reset(self, _ctx=None) -> None:
+        if self.ctrl.fingers:
+            self.ctrl.release()
+        self.estimator.set_grasp((), self.tips, self.t)
+        up = self.home_tips.copy()
+        self._traj = MinJerk.with_speed(self.tips, up, self.t, self.gains.tip_speed_mps, 0.4)
+
+    def _reset_done(self, _ctx=None) -> bool:
+        return self._traj_done() and self.fsm.time_in_state(self.t) > 0.5
+
+    def _enter_align(self, _ctx=None) -> None:
+        est = self.estimator.estimate
+        self._make_primitives()  # from the object's pose now: what is left to do
+        prim = self._current_primitive()
+        goal_p = prim.position if prim.kind == "goal" else None
+        self.plan = plan_grasp(
+            self.ctrl.object_half_sizes,
+            est.position,
+            est.rotation,
+            goal_position=goal_p,
+            rotation_axis=prim.axis,
+            tip_radius=self.ctrl.tip_radius,
+        )
+        at_face = self._pregrasp()
+        top = est.position[2] + float(np.max(np.abs(est.rotation) @ self.ctrl.object_half_sizes))
+        above = at_face.copy()
+        above[:, 2] = np.maximum(at_face[:, 2], top + _ABOVE_M)
+        targets = self.tips.copy()
+        targets[list(self.plan.fingers)] = above
+        targets[list(self.plan.resting)] = self.home_tips[list(self.plan.resting)]
+        self._traj = MinJerk.with_speed(self.tips, targets, self.t, self.gains.tip_speed_mps)
+
+    def _pregrasp(self) -> np.ndarray:
+        est = self.estimator.estimate
+        tips = self.plan.tips_world(est.position, est.rotation)
+        return tips + _CLEARANCE_M * self.plan.normals_world(est.rotation)
+
+    def _enter_lower(self, _ctx=None) -> None:
+        targets = self._traj.end.copy()
+        targets[list(self.plan.fingers)] = self._pregrasp()
+        self._traj = MinJerk.with_speed(self.tips, targets, self.t, self.gains.tip_speed_mps)
+
+    def _enter_into(self, _ctx=None) -> None:
+        est = self.estimator.estimate
+        normals = self.plan.normals_world(est.rotation)
+        self.ctrl.grasp(self.plan.fingers, normals)
+        inside = self.plan.tips_world(est.position, est.rotation) - _PRESS_M * normals
+        targets = self.tips.copy()
+        targets[list(self.plan.fingers)] = inside
+        self._traj = MinJerk(self.tips, targets, self.t, 0.35)
+        self._touch_since = None
+
+    def _update_into(self, _ctx=None) -> None:
+        p, v, a = self._traj(self.t)
+        self.ctrl.set_free_targets(p, v, a)
+        est = self.estimator.estimate
+        normals = self.plan.normals_world(est.rotation)
+        self.ctrl.set_normals(normals)
+        if self.ctrl.mode is GraspMode.QP:
+            self.ctrl.wrench_task.set_object_center(est.position)
+            self.ctrl.squeeze_task.set_object_center(est.position)
+            self.ctrl.wrench_task.set_target(np.zeros(6))
+        else:
+            for task, n in zip(self.ctrl._force_tasks, normals, strict=True):
+                task.set_target(self.gains.sp_inward_force_N * n)
+
+    def _closed(self, _ctx=None) -> bool:
+        touching = bool(np.all(self.touch[list(self.plan.fingers)] > self.gains.touch_threshold_N))
+        if not touching:
+            self._touch_since = None
+            return False
+        if self._touch_since is None:
+            self._touch_since = self.t
+        return self.t - self._touch_since >= 0.03
+
+    def _enter_goal(self, _ctx=None) -> None:
+        f = list(self.plan.fingers)
+        self.estimator.set_grasp(self.plan.fingers, self.tips, self.t)
+        est = self.estimator.estimate
+        # the tips' places on the object: where they are now
+        self._tips_local = (self.tips[f] - est.position) @ est.rotation
+        self._normals_local = self.plan.normals_local
+        prim = self._current_primitive()
+        position = prim.position.copy()
+        nan = np.isnan(position)
+        position[nan] = est.position[nan]
+        rotation = prim.rotation if self.level == 4 else est.rotation
+        # lift off the table first, travel above it, then down to the goal height
+        lift = max(est.position[2], position[2]) + _LIFT_M
+        far = np.linalg.norm(position[:2] - est.position[:2]) > 0.01
+        waypoints = [est.position]
+        if far:
+            waypoints += [np.r_[est.position[:2], lift], np.r_[position[:2], lift]]
+        waypoints.append(position)
+        self._ref = PoseReference(
+            np.array(waypoints),
+            est.rotation,
+            rotation,
+            self.t,
+            self.gains.object_speed_mps,
+            self.gains.rotation_speed_radps,
+        )
+        self._last_touch_t = self.t
+        self._held_since = None
+
+    def _update_goal(self, _ctx=None) -> None:
+        est = self.estimator.estimate
+        reference = self._ref(self.t)
+        tips = est.position + self._tips_local @ est.rotation.T
+        normals = self._normals_local @ est.rotation.T
+        self.ctrl.set_grasp_references(self.t, est, reference, tips, normals)
+        if self.plan.resting:
+            r = list(self.plan.resting)
+            self.ctrl.set_free_targets(self.home_tips, fingers=r)
+        f = list(self.plan.fingers)
+        if np.any(self.touch[f] > self.gains.touch_threshold_N * 0.5):
+            self._last_touch_t = self.t
+        if self.t - self._last_touch_t > self.drop_time_s:
+            self.events.append(f"{self.t:.3f} s: object dropped")
+            self.fsm.fail("object dropped (fingertip sensors lost the object)")
+
+    def _primitive_done(self, _ctx=None) -> bool:
+        prim = self._current_primitive()
+        if not prim.place or not self._ref.done(self.t):
+            return False
+        est = self.estimator.estimate
+        err = np.linalg.norm(pin.log3(prim.rotation @ est.rotation.T))
+        if err < 0.25 or self.fsm.time_in_state(self.t) > self._ref.duration + 2.0:
+            return True
+        return False
+
+    def _enter_place(self, _ctx=None) -> None:
+        est = self.estimator.estimate
+        prim = self._current_primitive()
+        # put it down with the face that is up now (snap to the nearest face-up orientation)
+        down = est.position.copy()
+        half_z = float(np.abs(est.rotation[2]) @ self.ctrl.object_half_sizes)
+        down[2] = half_z + 0.002
+        self._ref = PoseReference(
+            np.array([est.position, down]),
+            est.rotation,
+            down,
+            prim.rotation,
+            self.t,
+            self.gains.object_speed_mps,
+            self.gains.rotation_speed_radps,
+        )
+
+    def _placed(self, _ctx=None) -> bool:
+        return self._ref.done(self.t) and self.fsm.time_in_state(self.t) > self._ref.duration + 0.3

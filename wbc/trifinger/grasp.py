@@ -1,0 +1,192 @@
+"""Finger placement: which finger goes on which face of the object, and where.
+
+Cube (three fingers): three of the four vertical faces (the faces whose normals are closest
+to horizontal) are covered. For a move, the face closest to the goal direction is left free, so
+that the finger on the opposite face can push. For a rotation about a horizontal axis, the two
+faces the axis passes through are covered (the fingers there form the rotation axis) and the
+third finger takes one of the remaining faces.
+
+Cuboid (two fingers): the two opposite long vertical faces are covered; the third finger rests.
+
+Fingers are matched to faces by the smallest total misalignment between a face's outward normal
+and the direction from the object towards the finger's side of the arena (all permutations are
+tried: at most 4 x 6 candidates).
+
+Contact points are face centres, raised where needed so that the fingertip sphere (centre
+``tip_radius`` off the face) stays clear of the table.
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+
+import numpy as np
+
+from wbc.errors import InvalidInput
+
+__all__ = ["GraspPlan", "plan_grasp", "FINGER_AZIMUTHS_RAD", "face_normals_local"]
+
+#: azimuth of each finger's knee (lower-link joint) at the home posture: its side of the arena [rad]
+FINGER_AZIMUTHS_RAD = np.radians([69.2, -50.8, -170.8])
+_FINGER_SIDE_RADIUS_M = 0.19
+_TABLE_CLEARANCE_M = 0.004
+_MOVE_THRESHOLD_M = 0.02
+
+
+@dataclass(frozen=True)
+class GraspPlan:
+    """Where the active fingers touch the object (object frame).
+
+    Attributes:
+        fingers: indices of the fingers in contact (2 or 3).
+        resting: indices of the fingers that stay clear.
+        normals_local: (n, 3) outward face normals, object frame.
+        points_local: (n, 3) contact points on the faces [m], object frame.
+        tips_local: (n, 3) fingertip centres at contact [m] (point + tip_radius · normal).
+    """
+
+    fingers: tuple[int, ...]
+    resting: tuple[int, ...]
+    normals_local: np.ndarray
+    points_local: np.ndarray
+    tips_local: np.ndarray
+
+    def tips_world(self, position: np.ndarray, rotation: np.ndarray) -> np.ndarray:
+        """(n, 3) fingertip centres at contact in the world [m] for an object pose."""
+        return position + self.tips_local @ rotation.T
+
+    def normals_world(self, rotation: np.ndarray) -> np.ndarray:
+        """(n, 3) outward face normals in the world."""
+        return self.normals_local @ rotation.T
+
+
+def face_normals_local() -> np.ndarray:
+    """(6, 3) outward normals of a box in its frame: +x, −x, +y, −y, +z, −z."""
+    eye = np.eye(3)
+    return np.array([eye[0], -eye[0], eye[1], -eye[1], eye[2], -eye[2]])
+
+
+def _finger_directions(position: np.ndarray) -> np.ndarray:
+    """(3, 2) unit directions in the table plane from the object towards each finger's side."""
+    sides = _FINGER_SIDE_RADIUS_M * np.column_stack(
+        [np.cos(FINGER_AZIMUTHS_RAD), np.sin(FINGER_AZIMUTHS_RAD)]
+    )
+    d = sides - position[:2]
+    return d / np.linalg.norm(d, axis=1, keepdims=True)
+
+
+def _best_assignment(
+    faces: list[int], normals_xy: np.ndarray, directions: np.ndarray
+) -> tuple[float, tuple[int, ...]]:
+    """Fingers for ``faces`` (in order) minimising Σ (1 − cos) misalignment."""
+    best = (np.inf, ())
+    for fingers in itertools.permutations(range(3), len(faces)):
+        c = float(np.sum(1.0 - np.sum(normals_xy[faces] * directions[list(fingers)], axis=1)))
+        if c < best[0]:
+            best = (c, fingers)
+    return best
+
+
+def plan_grasp(
+    half_sizes: np.ndarray,
+    position: np.ndarray,
+    rotation: np.ndarray,
+    *,
+    goal_position: np.ndarray | None = None,
+    rotation_axis: np.ndarray | None = None,
+    tip_radius: float = 0.01,
+    n_fingers: int | None = None,
+    low_contact: float = 0.4,
+) -> GraspPlan:
+    """Choose the faces and fingers of a grasp.
+
+    Args:
+        half_sizes: (3,) object half sizes [m] along its axes.
+        position: (3,) object centre [m], world.
+        rotation: (3, 3) object orientation (world from object).
+        goal_position: (3,) where the object should go [m] (the face towards it stays free).
+        rotation_axis: (3,) world axis of a planned rotation; if it is horizontal, the two
+            faces it passes through are covered.
+        tip_radius: fingertip radius [m].
+        n_fingers: 3 (cube grasp) or 2 (two long faces); default 3 for a cube, 2 for an
+            object with one axis more than 1.5 times longer than the others.
+        low_contact: how far below the face centre the contact points are, as a fraction
+            of the face's half height (the tip stays clear of the table).
+
+    Raises:
+        InvalidInput: bad sizes or n_fingers.
+    """
+    half = np.asarray(half_sizes, dtype=float)
+    if half.shape != (3,) or not np.all(half > 0):
+        raise InvalidInput(f"half_sizes must be 3 positive lengths [m], got {half_sizes!r}")
+    if n_fingers is None:
+        n_fingers = 2 if half.max() > 1.5 * np.sort(half)[1] else 3
+    if n_fingers not in (2, 3):
+        raise InvalidInput(f"n_fingers must be 2 or 3, got {n_fingers!r}")
+    position = np.asarray(position, dtype=float)
+    normals = face_normals_local()
+    normals_w = normals @ rotation.T
+    vertical = list(np.argsort(np.abs(normals_w[:, 2]))[:4])  # most horizontal normals
+    nxy = normals_w[:, :2] / np.maximum(
+        np.linalg.norm(normals_w[:, :2], axis=1, keepdims=True), 1e-9
+    )
+    directions = _finger_directions(position)
+    axis_of = np.abs(normals).argmax(axis=1)
+
+    candidates: list[list[int]] = []
+    if n_fingers == 2:
+        # the long faces: the vertical pair with the largest area
+        pairs = {}
+        for f in vertical:
+            pairs.setdefault(axis_of[f], []).append(f)
+        areas = {a: np.prod(np.delete(half, a)) for a, fs in pairs.items() if len(fs) == 2}
+        if not areas:
+            raise InvalidInput("no pair of opposite vertical faces: the object is not upright")
+        long_axis = max(areas, key=areas.get)
+        candidates.append(pairs[long_axis])
+    elif rotation_axis is not None and abs(np.asarray(rotation_axis)[2]) < 0.5:
+        ax = np.asarray(rotation_axis, dtype=float) / np.linalg.norm(rotation_axis)
+        through = [f for f in vertical if abs(normals_w[f] @ ax) > 0.7]
+        others = [f for f in vertical if f not in through]
+        candidates = [through + [o] for o in others] if len(through) == 2 else []
+    if not candidates:
+        free_options = vertical
+        if goal_position is not None:
+            to_goal = np.asarray(goal_position, dtype=float)[:2] - position[:2]
+            if np.linalg.norm(to_goal) > _MOVE_THRESHOLD_M:
+                to_goal /= np.linalg.norm(to_goal)
+                free_options = [max(vertical, key=lambda f: nxy[f] @ to_goal)]
+        candidates = [[f for f in vertical if f != free] for free in free_options]
+
+    best = (np.inf, (), [])
+    for faces in candidates:
+        c, fingers = _best_assignment(faces, nxy, directions)
+        if c < best[0]:
+            best = (c, fingers, faces)
+    _, fingers, faces = best
+    order = np.argsort(fingers)  # keep the fingers in index order
+    fingers = tuple(int(fingers[k]) for k in order)
+    faces = [faces[k] for k in order]
+
+    n_local = normals[faces]
+    points_local = n_local * half[axis_of[faces]][:, None]
+    # contact points below the face centre (the finger's lower link then clears the object's
+    # top edge), but high enough that the tip sphere clears the table; within the face
+    points_w = position + points_local @ rotation.T
+    up_local = rotation.T @ np.array([0.0, 0.0, 1.0])
+    for k, f in enumerate(faces):  # at most 3 faces
+        in_face = up_local.copy()
+        in_face[axis_of[f]] = 0.0  # the face's most vertical in-plane direction
+        norm = np.linalg.norm(in_face)
+        if norm < 1e-6:
+            continue
+        in_face /= norm
+        rise = float(in_face @ up_local)  # height gained per metre along in_face
+        reach = float(np.abs(in_face) @ np.where(np.arange(3) == axis_of[f], 0.0, half))
+        wanted_z = max(points_w[k, 2] - low_contact * reach * rise, tip_radius + _TABLE_CLEARANCE_M)
+        shift = np.clip((wanted_z - points_w[k, 2]) / max(rise, 1e-3), -0.7 * reach, 0.7 * reach)
+        points_local[k] += shift * in_face
+    tips_local = points_local + tip_radius * n_local
+    resting = tuple(i for i in range(3) if i not in fingers)
+    return GraspPlan(fingers, resting, n_local, points_local, tips_local)
