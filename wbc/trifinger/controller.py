@@ -82,8 +82,8 @@ class Gains:
     object_ki_xy: float = 60.0  #: [1/s³]
     object_ki_z: float = 80.0  #: [1/s³]
     object_integral_limit_ms: float = 0.01  #: bound of the error integral [m·s]
-    rotation_kp: float = 1500.0  #: object orientation [1/s²]
-    rotation_kd: float = 60.0  #: [1/s]
+    rotation_kp: float = 500.0  #: object orientation [1/s²]
+    rotation_kd: float = 40.0  #: [1/s]
     min_normal_force_N: float = 0.3
     max_normal_force_N: float = 6.0
     squeeze_force_N: float = 1.0
@@ -383,10 +383,11 @@ class TriFingerController:
         return self.wbc.solve(q, v, t)
 
     def realised_wrench(self, result: SolveResult, center: np.ndarray) -> np.ndarray:
-        """``−G λ`` (6,) of a solution: the wrench its contact forces put on the object."""
+        """``−G λ`` (6,) of a solution: the wrench its contact forces put on the object about
+        ``center`` [N; N·m], with the forces applied at the surface points (as in the task)."""
         if not self.fingers:
             return np.zeros(6)
-        state = self.wbc.state
-        points = np.array([state.position(self.frames[i]) for i in self.fingers])
-        lam = np.concatenate([result.forces[self.contacts[i].name] for i in self.fingers])
+        active = [self.contacts[i] for i in self.fingers]
+        points = _surface_points(self.wbc.state, active, self.tip_radius)
+        lam = np.concatenate([result.forces[c.name] for c in active])
         return -grasp_matrix(points, center) @ lam

@@ -1,0 +1,155 @@
+"""TriFinger "move cube" benchmark: run episodes of a level and print the result table.
+
+    python examples/trifinger_cube.py --level 3 --episodes 1
+    wbc demo trifinger --level 3 --episodes 5 --grasp superposition --json out.json
+
+Each episode: the object starts at a random pose on the table, the goal is drawn as the Real
+Robot Challenge level defines it (fixed seeds: episode k of a level is always the same task).
+By default an episode stops once the goal is held (cost <= the level's target) for 0.5 s, or
+after ``--episode-seconds``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from wbc.trifinger.benchmark import LEVELS, PUBLISHED_COST, TARGET_COST, goal_set
+from wbc.trifinger.controller import GraspMode
+from wbc.trifinger.episode import EpisodeConfig, make_scene, run_episode
+from wbc.trifinger.fsm import STATES
+
+
+def _progress(items, label: str):
+    try:
+        from tqdm import tqdm
+
+        yield from tqdm(items, desc=label, leave=False)
+    except ImportError:
+        items = list(items)
+        for k, item in enumerate(items):
+            print(f"\r{label}: {k}/{len(items)}", end="", file=sys.stderr, flush=True)
+            yield item
+        print(f"\r{label}: {len(items)}/{len(items)}", file=sys.stderr)
+
+
+def _plots(directory: Path, level: int, k: int, result, mu: float) -> None:
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        print("matplotlib is not installed: no plots (pip install wbc[plots])")
+        return
+    directory.mkdir(parents=True, exist_ok=True)
+    fig, axes = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
+    axes[0].semilogy(result.times, np.maximum(result.costs, 1e-6))
+    axes[0].axhline(TARGET_COST[level], ls="--", c="k", label="target")
+    axes[0].set_ylabel("cost [-]")
+    axes[0].legend()
+    for i in range(3):
+        axes[1].plot(result.times, result.normal_forces[:, i], label=f"finger {i} f_n")
+        axes[1].plot(
+            result.times, result.friction_ratio[:, i], ls=":", label=f"finger {i} |f_t|/(mu f_n)"
+        )
+    axes[1].axhline(1.0, c="k", ls="--")
+    axes[1].set_ylabel(f"QP contact force [N] / cone use (mu={mu})")
+    axes[1].legend(fontsize=7)
+    axes[2].plot(result.times, result.states)
+    axes[2].set_yticks(range(len(STATES)), STATES)
+    axes[2].set_xlabel("t [s]")
+    fig.tight_layout()
+    path = directory / f"trifinger_L{level}_ep{k}.png"
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    print(f"plot: {path}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="trifinger_cube", description=__doc__.split("\n")[0])
+    parser.add_argument("--level", type=int, nargs="+", default=[3], choices=LEVELS)
+    parser.add_argument("--object", default="cube", choices=["cube", "cuboid"])
+    parser.add_argument("--episodes", type=int, default=1)
+    parser.add_argument("--grasp", default="qp", choices=[m.value for m in GraspMode])
+    parser.add_argument("--seed", type=int, default=0, help="first task index (fixed goals)")
+    parser.add_argument("--episode-seconds", type=float, default=15.0)
+    parser.add_argument("--full-episodes", action="store_true", help="no early stop")
+    cam = parser.add_mutually_exclusive_group()
+    cam.add_argument("--camera-noise", action="store_true", help="10 Hz, 90 ms, 2 mm, 2 deg")
+    cam.add_argument("--ideal-camera", action="store_true", help="true pose every tick (default)")
+    parser.add_argument("--json", type=Path)
+    parser.add_argument("--plots", type=Path)
+    parser.add_argument("--video", type=Path)
+    args = parser.parse_args(argv)
+    if args.episodes < 1:
+        parser.error("--episodes must be >= 1")
+    scene = make_scene(args.object)
+    half = 0.5 * np.array(scene.params[f"{args.object}_size_m"])
+    table = {}
+    for level in args.level:
+        tasks = goal_set(level, args.seed + args.episodes, half_sizes_m=half)[args.seed :]
+        config = EpisodeConfig(
+            object=args.object,
+            mode=GraspMode(args.grasp),
+            seconds=args.episode_seconds,
+            camera="noisy" if args.camera_noise else "ideal",
+            stop_when_held=not args.full_episodes,
+        )
+        rows = []
+        for k, task in enumerate(_progress(tasks, f"level {level}")):
+            video = None
+            if args.video is not None:
+                from wbc.render import VideoRecorder  # noqa: F401  (optional dependency)
+
+                print("--video: not wired yet in this version", file=sys.stderr)
+            t0 = time.perf_counter()
+            result = run_episode(task, config, video=video)
+            row = result.summary()
+            row["wall_s"] = time.perf_counter() - t0
+            rows.append(row)
+            if args.plots is not None:
+                _plots(args.plots, level, args.seed + k, result, config_mu(config))
+        costs = np.array([r["cost"] for r in rows])
+        ttg = [r["time_to_goal_s"] for r in rows if r["time_to_goal_s"] is not None]
+        table[level] = {
+            "mean_cost": float(costs.mean()),
+            "median_cost": float(np.median(costs)),
+            "success_rate": float(np.mean([r["success"] for r in rows])),
+            "time_to_goal_s": float(np.mean(ttg)) if ttg else None,
+            "tick_median_us": float(np.median([r["tick_median_us"] for r in rows])),
+            "target_cost": TARGET_COST[level],
+            "published_cost": PUBLISHED_COST[level],
+            "episodes": rows,
+        }
+    print(
+        f"{'level':>5} {'grasp':>13} {'mean cost':>10} {'median':>9} {'success':>8} "
+        f"{'t_goal [s]':>10} {'tick [us]':>9} {'target':>7} {'published':>9}"
+    )
+    for level, r in table.items():
+        ttg = "-" if r["time_to_goal_s"] is None else f"{r['time_to_goal_s']:.2f}"
+        print(
+            f"{level:>5} {args.grasp:>13} {r['mean_cost']:>10.4f} {r['median_cost']:>9.4f} "
+            f"{r['success_rate']:>8.0%} {ttg:>10} {r['tick_median_us']:>9.0f} "
+            f"{r['target_cost']:>7} {r['published_cost']:>9}"
+        )
+    if args.json is not None:
+        out = {"object": args.object, "grasp": args.grasp, "camera": config.camera, "levels": table}
+        args.json.write_text(json.dumps(out, indent=2))
+        print(f"json: {args.json}")
+    return 0
+
+
+def config_mu(config: EpisodeConfig) -> float:
+    from wbc.trifinger.controller import Gains
+
+    return (config.gains or Gains()).friction_mu
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,155 @@
+"""TriFinger system: benchmark definitions, finger placement, the QP grasp, one episode."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from wbc.errors import InvalidInput
+from wbc.trifinger.benchmark import GOAL_RADIUS_M, Pose, cost, goal_set, sample_goal, success
+from wbc.trifinger.controller import GraspMode
+from wbc.trifinger.episode import EpisodeConfig, run_episode
+from wbc.trifinger.grasp import plan_grasp
+from wbc.trifinger.primitives import decompose_rotation
+
+
+def test_goal_sampling_per_level():
+    rng = np.random.default_rng(1)
+    for _ in range(200):
+        g1, g3, g4 = (sample_goal(lv, rng) for lv in (1, 3, 4))
+        assert np.hypot(*g1.position[:2]) <= GOAL_RADIUS_M and g1.position[2] == 0.0325
+        assert 0.0325 <= g3.position[2] <= 0.1
+        assert 0.065 * math.sqrt(3) / 2 <= g4.position[2] <= 0.1
+        assert np.linalg.norm(g4.quaternion) == pytest.approx(1.0)
+    np.testing.assert_allclose(sample_goal(2, rng).position, [0, 0, 0.0825])
+    assert GOAL_RADIUS_M == pytest.approx(0.195 - 0.065 * math.sqrt(3) / 2)
+    ev, tr = goal_set(3, 3), goal_set(3, 3, split="train")
+    assert not np.allclose(ev[0].goal.position, tr[0].goal.position)
+    np.testing.assert_array_equal(goal_set(3, 3)[2].goal.position, ev[2].goal.position)
+    with pytest.raises(InvalidInput, match=r"unknown level 5; valid levels: \[1, 2, 3, 4\]"):
+        sample_goal(5, rng)
+    with pytest.raises(InvalidInput, match=r"unknown split 'test'"):
+        goal_set(1, 2, split="test")
+
+
+def test_cost_and_success():
+    goal = Pose(np.array([0.0, 0.0, 0.05]), np.array([1.0, 0, 0, 0]))
+    pose = Pose(np.array([0.039, 0.0, 0.06]), np.array([1.0, 0, 0, 0]))
+    assert cost(3, pose, goal) == pytest.approx((0.039 / 0.39 + 0.01 / 0.1) / 2)
+    half_turn = Pose(goal.position, np.array([0.0, 0, 0, 1.0]))
+    assert cost(4, half_turn, goal) == pytest.approx(0.5)
+    assert success(3, Pose(goal.position + [0.009, 0, 0], goal.quaternion), goal)
+    assert not success(3, Pose(goal.position + [0.011, 0, 0], goal.quaternion), goal)
+    assert not success(4, half_turn, goal) and success(3, half_turn, goal)
+
+
+def test_finger_placement_cube_and_cuboid():
+    half = np.full(3, 0.0325)
+    plan = plan_grasp(
+        half, np.array([0.05, 0.0, 0.0325]), np.eye(3), goal_position=[0.15, 0, 0.0325]
+    )
+    assert len(plan.fingers) == 3 and plan.resting == ()
+    # the face towards the goal (+x) is free; three distinct faces
+    assert not np.any(np.all(np.isclose(plan.normals_local, [1, 0, 0]), axis=1))
+    assert len({tuple(n) for n in plan.normals_local}) == 3
+    assert np.all(np.abs(plan.normals_local[:, 2]) < 1e-12)
+    # fingertip centres one tip radius off the face
+    d = np.abs(plan.tips_local) - half
+    assert np.allclose(np.max(d, axis=1), 0.01)
+    cub = plan_grasp(np.array([0.01, 0.04, 0.01]), np.array([0.0, 0.05, 0.01]), np.eye(3))
+    assert len(cub.fingers) == 2 and len(cub.resting) == 1
+    np.testing.assert_allclose(np.abs(cub.normals_local), [[1, 0, 0], [1, 0, 0]])
+    # tip spheres clear the table
+    assert np.all(cub.tips_world(np.array([0.0, 0.05, 0.01]), np.eye(3))[:, 2] >= 0.0139)
+    with pytest.raises(InvalidInput, match="half_sizes must be 3 positive"):
+        plan_grasp(np.array([0.01, -1, 0.01]), np.zeros(3), np.eye(3))
+
+
+def test_rotation_decomposition_steps_are_at_most_90_degrees():
+    import pinocchio as pin
+
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        goal = pin.Quaternion(*np.roll(sample_goal(4, rng).quaternion, -1)).toRotationMatrix()
+        start = pin.exp3(np.array([0, 0, rng.uniform(-np.pi, np.pi)]))
+        prims = decompose_rotation(start, np.array([0, 0, 0.08]), goal)
+        r = start
+        for p in prims[:-1]:
+            assert np.linalg.norm(pin.log3(p.rotation @ r.T)) <= np.pi / 2 + 1e-6
+            assert abs((p.rotation @ np.linalg.inv(p.rotation))[2, 2] - 1) < 1e-9
+            r = p.rotation
+        np.testing.assert_allclose(prims[-1].rotation, goal)
+        assert len(prims) <= 6
+
+
+@pytest.fixture(scope="module")
+def l3_episode():
+    """One short (5 s) level-3 episode with the QP grasp (ideal camera), recorded."""
+    task = goal_set(3, 1)[0]
+    forces = []
+
+    def on_tick(t, plant, system):
+        res = system.result
+        if system.state == "goal" and res.forces and int(round(t * 1000)) % 20 == 0:
+            est = system.estimator.estimate
+            forces.append(
+                (
+                    [
+                        (c.name, c.normal.copy(), c.mu, c.min_normal_force)
+                        for c in (system.ctrl.contacts[i] for i in system.ctrl.fingers)
+                    ],
+                    {k: v.copy() for k, v in res.forces.items()},
+                    system.ctrl.wrench_command.copy(),
+                    system.ctrl.realised_wrench(res, est.position),
+                )
+            )
+
+    config = EpisodeConfig(seconds=5.0, stop_when_held=False)
+    return task, run_episode(task, config, on_tick=on_tick), forces
+
+
+def test_episode_grasps_and_moves_the_cube_towards_the_goal(l3_episode):
+    task, result, _ = l3_episode
+    order = [h.dst for h in result.history]
+    assert order[:5] == ["reset", "align", "lower", "into", "goal"], order
+    assert result.fallbacks == 0
+    # measured 0.25 at the start and 0.024-0.034 after 5-8 s; NOT the benchmark goal (0.002)
+    assert result.costs[0] > 0.2
+    assert result.cost < 0.05, result.cost
+
+
+def test_contact_forces_stay_in_the_friction_cones(l3_episode):
+    _, result, samples = l3_episode
+    assert samples
+    for contacts, forces, _, _ in samples:
+        for name, normal, mu, fmin in contacts:
+            f = forces[name]
+            fn = f @ normal
+            ft = np.linalg.norm(f - fn * normal)
+            assert fn >= fmin - 1e-6
+            assert ft <= mu * fn + 1e-6
+    used = result.friction_ratio[np.isfinite(result.friction_ratio)]
+    assert used.size and used.max() <= 1.0 + 1e-6
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="known: the commanded moments are not realised (torque limits bind, tip tasks "
+    "saturate; median wrench error ~0.1 N/N·m); see the issue note",
+)
+def test_realised_wrench_matches_the_command(l3_episode):
+    _, _, samples = l3_episode
+    errors = np.array([np.abs(realised - cmd).max() for _, _, cmd, realised in samples])
+    # the grasp is feasible at almost every tick: the QP realises the wrench to 1 mN / 1 mN·m
+    assert np.mean(errors < 1e-3) > 0.9, np.percentile(errors, [50, 90, 99])
+
+
+def test_superposition_baseline_runs():
+    task = goal_set(3, 1)[0]
+    result = run_episode(
+        task, EpisodeConfig(mode=GraspMode.SUPERPOSITION, seconds=2.5, stop_when_held=False)
+    )
+    assert [h.dst for h in result.history][:5] == ["reset", "align", "lower", "into", "goal"]
+    assert result.fallbacks == 0
