@@ -73,11 +73,13 @@ def test_hybrid_inserts_at_1mm_from_a_straight_start(system, geometry):
     assert result.peak_force_10ms_n < 20.0
 
 
-def test_pd_at_1mm_sticks_on_the_rim(system, geometry):
-    """Measured: with fixed gains the friction offset (~2 mm at 1000 N/m) exceeds the 0.5 mm
-    gap, the peg lands on the rim and stays there (pushing ~30 N)."""
+@pytest.mark.parametrize("policy", ["pd", "pid"])
+def test_fixed_gains_at_1mm_stick_on_the_rim(system, geometry, policy):
+    """Measured (the issue hoped PID would succeed; here it does not): with fixed gains the
+    friction offset (~2 mm at 1000 N/m) exceeds the 0.5 mm gap, the peg lands on the rim and
+    stays there pushing ~30 N; K_I <= 10 N/(m·s) is far too weak to slide it within 2 s."""
     start = sample_start("straight", geometry, np.random.default_rng(0))
-    result = run_episode(system, make_policy("pd", geometry), start, time_limit_s=2.0)
+    result = run_episode(system, make_policy(policy, geometry), start, time_limit_s=2.0)
     assert not result.success
     assert abs(result.final_depth_mm) < 0.5  # on the surface, not in the hole
     assert result.final_lateral_mm > 0.5  # beside the hole axis by more than the gap

@@ -70,6 +70,8 @@ INTEGRAL_GAIN_MAX = PANDA_INSERTION_LIMITS.ki_max.copy()
 GRAVITY_M_S2 = 9.81
 #: default damping of the force-controlled axes [N·s/m]: ~10 mm/s free-space approach at 5 N
 FORCE_DAMPING = 400.0
+#: the policies aim this much deeper [m] than the success depth (30 -> 35 mm in a 40 mm hole)
+GOAL_BELOW_SUCCESS_M = 0.005
 _AXES = ("x", "y", "z", "rx", "ry", "rz")
 
 
@@ -240,8 +242,12 @@ class InsertionSystem:
         self.base_half_m = self.hole_half_m + scene.params["hole_wall_mm"] / 1000.0
         self.peg_half_m = scene.params["peg_size_mm"] / 2000.0
         self.peg_mass_kg = float(scene.params["peg_mass_kg"])
+        #: the policies' goal: aligned, ``GOAL_BELOW_SUCCESS_M`` deeper than the success depth
+        #: (a spring stopped by friction a few mm short of its target must still count)
+        hole_depth_m = scene.params["hole_depth_mm"] / 1000.0
+        goal_depth_m = min(self.insert_depth_m + GOAL_BELOW_SUCCESS_M, hole_depth_m)
         self.goal = pin.SE3(
-            HAND_DOWN_ROTATION, self.hole_position - np.array([0.0, 0.0, self.insert_depth_m])
+            HAND_DOWN_ROTATION, self.hole_position - np.array([0.0, 0.0, goal_depth_m])
         )
         self.q_home = np.asarray(scene.params["q_above_hole_rad"], dtype=float)
 
