@@ -14,6 +14,8 @@ __all__ = ["ComTask"]
 class ComTask(MotionTask):
     """``J_com q̈ + J̇_com v = a*`` on the CoM (3 rows, or the axes in ``mask``) [m].
 
+    Until :meth:`set_target` is called, the target is the CoM seen at the first tick.
+
     Args:
         mask: 3 booleans choosing x, y, z (e.g. ``(1, 1, 0)`` for the horizontal CoM).
     """
@@ -29,6 +31,7 @@ class ComTask(MotionTask):
         self.target = np.zeros(3)
         self.target_velocity = np.zeros(3)
         self.target_acceleration = np.zeros(3)
+        self._hold_first = True  # without a target, hold the CoM of the first tick
 
     def set_target(self, position, velocity=None, acceleration=None) -> None:
         """Target CoM position (3,) [m], velocity [m/s], acceleration [m/s²] (world)."""
@@ -45,9 +48,12 @@ class ComTask(MotionTask):
                 )
             vals.append(arr)
         self.target, self.target_velocity, self.target_acceleration = vals
+        self._hold_first = False
         self._new_target()
 
     def compute(self, state) -> None:
+        if self._hold_first:
+            self.set_target(state.com.copy())
         r = self.rows
         self.J = state.com_jacobian[r]
         self.drift = state.com_drift[r]

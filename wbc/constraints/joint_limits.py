@@ -1,14 +1,16 @@
 """Joint position and velocity limits, as acceleration (or velocity) bounds.
 
-Inverse dynamics: the bound on ``q̈`` keeps the joint able to stop before its position limit
-with a braking deceleration ``a_brake``, and keeps the next velocity within the velocity limit:
+Inverse dynamics: the bound on ``q̈`` keeps the next velocity ``v⁺ = v + q̈ dt`` below the speed
+allowed at the distance ``d`` to the limit:
 
 .. math::
-    v_{allowed}(d) = \\min(v_{max}, \\sqrt{2 a_{brake} d}), \\quad
-    q̈ \\le (v_{allowed}(d^+) − v) / dt, \\quad q̈ \\le (q_{max} − q − v\\,dt) / dt²
+    v_{allowed}(d) = \\min(v_{max}, \\sqrt{2 a_{brake} d}, d / dt), \\qquad
+    q̈ \\le (v_{allowed}(d) − v) / dt
 
-with ``d⁺`` the distance to the limit after one step at the current velocity, and the mirror
-image below. Because the bound is on the state one step ahead, it holds in closed loop.
+and the mirror image below. ``d/dt`` means the next step (``q⁺ = q + v⁺ dt``, semi-implicit
+Euler as in MuJoCo) never crosses the limit; ``sqrt(2 a d)`` makes the joint brake smoothly.
+Past a limit the bound only asks the joint to stop (never to jump back in one step), and the
+box always contains ``v⁺ = 0``, so it can never be empty.
 
 Velocity IK: ``(q_min − q)/dt <= v <= (q_max − q)/dt`` and ``|v| <= v_max``.
 """
@@ -70,20 +72,19 @@ class JointLimits(Constraint):
         Infinite limits give infinite bounds (no NaN can arise: distances are clamped at 0).
         """
         qa, va = q[self._act_q], v[self._act_v]
-        q_next = va * dt
-        q_next += qa
-        d_up = self.q_upper - q_next  # distance to the limits after one step at v
-        d_lo = q_next - self.q_lower
-        # fastest speed from which a_brake stops the joint at the limit (0 past it)
-        v_up = np.sqrt(np.maximum(d_up, 0.0) * (2.0 * self.a_brake))
-        v_lo = np.sqrt(np.maximum(d_lo, 0.0) * (2.0 * self.a_brake))
+        inv_dt = 1.0 / dt
+        d_up = np.maximum(self.q_upper - qa, 0.0)  # distance to each limit (0 past it)
+        d_lo = np.maximum(qa - self.q_lower, 0.0)
+        two_a = 2.0 * self.a_brake
+        # allowed speed toward a limit: the velocity limit, the speed from which a_brake stops
+        # the joint at the limit, and the speed that reaches the limit in exactly one step
+        v_up = np.minimum(np.sqrt(two_a * d_up), d_up * inv_dt)
+        v_lo = np.minimum(np.sqrt(two_a * d_lo), d_lo * inv_dt)
         np.minimum(v_up, self.v_limit, out=v_up)
         np.minimum(v_lo, self.v_limit, out=v_lo)
-        inv_dt = 1.0 / dt
-        upper = np.minimum((v_up - va) * inv_dt, d_up * (inv_dt * inv_dt))
-        lower = np.maximum((-v_lo - va) * inv_dt, d_lo * -(inv_dt * inv_dt))
-        # past a limit both sides can cross; keep the box non-empty, pushing back inside
-        np.minimum(lower, upper, out=lower)
+        # v⁺ = v + q̈ dt within [−v_lo, v_up]; the box is never empty since v_up, v_lo >= 0
+        upper = (v_up - va) * inv_dt
+        lower = (-v_lo - va) * inv_dt
         return lower, upper
 
     def fill(self, ctx, E, e, C, lower, upper):
