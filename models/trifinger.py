@@ -125,6 +125,14 @@ def _boundary_boxes() -> list[tuple[str, list[float], list[float], list[float]]]
     return boxes
 
 
+def _controller_model() -> RobotModel:
+    """The Pinocchio model with the real motor torque limit: the URDF says 1000 N·m, the
+    motors give 0.396 N·m, so the controller's default torque limits must use the latter."""
+    model = RobotModel.from_urdf(_urdf_path(), name="trifingerpro").model
+    model.effortLimit[:] = _TORQUE_LIMIT_NM
+    return RobotModel(model, name="trifingerpro")
+
+
 def build_trifinger(
     object: str = "cube",
     *,
@@ -163,7 +171,7 @@ def build_trifinger(
         if not (np.isfinite(mu) and mu >= 0):
             raise InvalidInput(f"{name}_friction must be >= 0, got {mu!r}")
 
-    robot = RobotModel.from_urdf(_urdf_path(), name="trifingerpro")
+    robot = _controller_model()
     spec = _load_spec()
     spec.modelname = f"trifinger_{object}"
     spec.option.timestep = timestep

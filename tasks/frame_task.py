@@ -64,18 +64,34 @@ class FrameTask(MotionTask):
         return cls(name, frame, mask=(0, 0, 0, 1, 1, 1), **kwargs)
 
     def set_target(
-        self, transform_target_to_world: pin.SE3, velocity=None, acceleration=None
+        self,
+        transform_target_to_world: pin.SE3,
+        velocity=None,
+        acceleration=None,
+        *,
+        new_target: bool = True,
     ) -> None:
-        """Set the target pose, and optionally its twist / acceleration (6,) world-aligned."""
+        """Set the target pose, and optionally its twist / acceleration (6,) world-aligned.
+
+        Args:
+            new_target: a new goal: the task controller forgets its integral. Pass False for
+                the next point of a moving reference (a trajectory), which keeps it.
+        """
         if not isinstance(transform_target_to_world, pin.SE3):
             raise InvalidInput(f"task {self.name!r}: target must be a pinocchio.SE3")
+        velocity6 = self._vec6(velocity, "velocity")
+        acceleration6 = self._vec6(acceleration, "acceleration")
         self.target = transform_target_to_world.copy()
-        self.target_velocity = self._vec6(velocity, "velocity")
-        self.target_acceleration = self._vec6(acceleration, "acceleration")
-        self._new_target()
+        self.target_velocity = velocity6
+        self.target_acceleration = acceleration6
+        if new_target:
+            self._new_target()
 
-    def set_position_target(self, position, velocity=None, acceleration=None) -> None:
-        """Set only the target position (3,) [m] (orientation target unchanged)."""
+    def set_position_target(
+        self, position, velocity=None, acceleration=None, *, new_target: bool = True
+    ) -> None:
+        """Set only the target position (3,) [m] (orientation target unchanged); see
+        :meth:`set_target` for ``new_target``."""
         p = np.asarray(position, dtype=float)
         if p.shape != (3,) or not np.all(np.isfinite(p)):
             raise InvalidInput(f"task {self.name!r}: position must be 3 finite numbers, got {p}")
@@ -85,7 +101,7 @@ class FrameTask(MotionTask):
         a6 = (
             np.zeros(6) if acceleration is None else np.r_[np.asarray(acceleration, float), 0, 0, 0]
         )
-        self.set_target(target, v6, a6)
+        self.set_target(target, v6, a6, new_target=new_target)
 
     def _vec6(self, value, what):
         if value is None:

@@ -95,9 +95,15 @@ class HybridForcePositionTask(CartesianImpedanceTask):
         self.measured = w
 
     def _new_target(self) -> None:
+        """A new goal (``set_target(..., new_target=True)``): both integrals restart. A moving
+        reference (``new_target=False``) keeps them."""
         super()._new_target()
         if hasattr(self, "_force_integral"):
             self._force_integral.reset()
+
+    def reset_force_integral(self) -> None:
+        """Forget the force integral only (e.g. when a new force target is set)."""
+        self._force_integral.reset()
 
     def _rotation6(self) -> np.ndarray:
         Rt = np.zeros((6, 6))

@@ -18,7 +18,8 @@ __all__ = ["ObjectWrenchTask"]
 class ObjectWrenchTask(ForceTask):
     """``−G λ_contacts = w*``: the wrench on the object [N; N·m] about its centre, world axes.
 
-    The contact points are the contact frames' origins this tick; the object centre is set by
+    The contact points are the contacts' points this tick (``PointContact.position``: the frame
+    origin moved by ``surface_offset`` onto the object surface); the object centre is set by
     :meth:`set_object_center` (from the object-pose estimate). The target wrench usually comes
     from an object-level controller plus gravity compensation, e.g.
     ``w* = [m (a* − g); I α*]``.
@@ -64,7 +65,7 @@ class ObjectWrenchTask(ForceTask):
             if not isinstance(names[n], PointContact):
                 raise StructureError(f"task {self.name!r}: contact {n!r} is not a PointContact")
         # cached for the ticks of this structure: frames and force columns of the contacts
-        self._frames = [names[n].frame for n in self.contact_names]
+        self._contacts = [names[n] for n in self.contact_names]
         self._columns = np.concatenate(
             [
                 np.arange(
@@ -77,7 +78,7 @@ class ObjectWrenchTask(ForceTask):
 
     def grasp_matrix(self, state) -> np.ndarray:
         """``G (6, 3n)`` of the listed contacts at this tick."""
-        points = np.array([state.position(f) for f in self._frames])
+        points = np.array([c.position(state) for c in self._contacts])
         return grasp_matrix(points, self.center)
 
     def compute_force_rows(self, ctx):

@@ -60,7 +60,7 @@ class SqueezeForceTask(ForceTask):
         layout, state = ctx.layout, ctx.state
         by_name = {c.name: c for c in layout.contacts}
         contacts = [by_name[n] for n in self.contact_names]
-        points = np.array([state.position(c.frame) for c in contacts])
+        points = np.array([c.position(state) for c in contacts])
         P = internal_force_projector(grasp_matrix(points, self.center))
         pattern = self.normal_force * np.concatenate([c.normal for c in contacts])
         A = np.zeros((self.dim, layout.n_forces))

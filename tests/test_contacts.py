@@ -93,3 +93,40 @@ def test_surface_contact_forces_give_the_same_wrench_both_ways(model):
         moment = np.cross(p, force) + R @ lam[3:]
     np.testing.assert_allclose(Phi_f @ lam, force, atol=1e-12)
     np.testing.assert_allclose(Phi_t @ lam, moment, atol=1e-12)
+
+
+def test_surface_offset_moves_the_contact_point_jacobian_and_drift():
+    """The force acts at the material point of the fingertip at the contact: its Jacobian is
+    the point's velocity map and its drift the classical acceleration of that material point
+    (checked by finite differences of the point's velocity as it moves with the link)."""
+    import pinocchio as pin
+    from core_models import trifinger
+
+    robot = trifinger()
+    state = RobotState(robot)
+    n = np.array([0.3, -0.2, 0.93])
+    c = PointContact("tip", "finger_tip_link_0", normal=n, surface_offset=0.01)
+    rng = np.random.default_rng(5)
+    q = robot.random_configuration(rng)
+    v = rng.normal(size=robot.nv)
+    eps = 1e-6
+    state.update(q, v)
+    J, drift = c.jacobian(state).copy(), c.drift(state).copy()
+    R0 = state.rotation("finger_tip_link_0").copy()
+    r0 = -0.01 * c.normal
+    np.testing.assert_allclose(c.position(state), state.position("finger_tip_link_0") + r0)
+
+    def material_point_velocity(qq):
+        state.update(qq, v)
+        twist = state.velocity("finger_tip_link_0")
+        r = state.rotation("finger_tip_link_0") @ R0.T @ r0  # the point moves with the link
+        return twist[:3] + np.cross(twist[3:], r)
+
+    np.testing.assert_allclose(J @ v, material_point_velocity(q), atol=1e-12)
+    fd_a = (
+        material_point_velocity(pin.integrate(robot.model, q, v * eps))
+        - material_point_velocity(pin.integrate(robot.model, q, -v * eps))
+    ) / (2 * eps)
+    np.testing.assert_allclose(drift, fd_a, atol=1e-6)
+    with pytest.raises(InvalidInput, match="surface_offset must be >= 0"):
+        PointContact("tip", "f", surface_offset=-0.01)

@@ -140,13 +140,29 @@ class PointContact(Contact):
         normal: contact normal in the world frame (3,), pointing from the environment into the
             robot (the direction the environment pushes). Change it per tick with
             :meth:`set_normal` (e.g. a fingertip on a rotating cube face).
+        surface_offset: distance [m] from the frame origin to the contact point along
+            ``−normal`` (the radius of a spherical fingertip whose frame is at its centre).
+            The force acts at that point: Jacobian, drift and grasp matrix use it.
         (others): see :class:`Contact`.
     """
 
     dim = 3
 
-    def __init__(self, name: str, frame: str, *, normal=(0.0, 0.0, 1.0), **kwargs):
+    def __init__(
+        self,
+        name: str,
+        frame: str,
+        *,
+        normal=(0.0, 0.0, 1.0),
+        surface_offset: float = 0.0,
+        **kwargs,
+    ):
         super().__init__(name, frame, **kwargs)
+        if not (np.isfinite(surface_offset) and surface_offset >= 0):
+            raise InvalidInput(
+                f"contact {name!r}: surface_offset must be >= 0 [m], got {surface_offset}"
+            )
+        self.surface_offset = float(surface_offset)
         self.set_normal(normal)
 
     def set_normal(self, normal) -> None:
@@ -161,11 +177,25 @@ class PointContact(Contact):
         self._basis = _tangent_basis(self.normal)
         self._facets_world = self._pyramid @ self._basis.T  # (facets, 3), fixed per normal
 
+    def position(self, state) -> np.ndarray:
+        """World position (3,) [m] of the contact point."""
+        p = state.position(self.frame)
+        return p - self.surface_offset * self.normal if self.surface_offset else p
+
     def jacobian(self, state):
-        return state.jacobian(self.frame, Reference.LOCAL_WORLD_ALIGNED)[:3]
+        J = state.jacobian(self.frame, Reference.LOCAL_WORLD_ALIGNED)
+        if not self.surface_offset:
+            return J[:3]
+        r = -self.surface_offset * self.normal  # frame origin -> contact point
+        return J[:3] - _skew(r) @ J[3:]
 
     def drift(self, state):
-        return state.drift(self.frame, Reference.LOCAL_WORLD_ALIGNED)[:3]
+        a = state.drift(self.frame, Reference.LOCAL_WORLD_ALIGNED)
+        if not self.surface_offset:
+            return a[:3]
+        r = -self.surface_offset * self.normal
+        w = state.velocity(self.frame, Reference.LOCAL_WORLD_ALIGNED)[3:]
+        return a[:3] + np.cross(a[3:], r) + np.cross(w, np.cross(w, r))
 
     @property
     def n_inequalities(self) -> int:
@@ -186,7 +216,7 @@ class PointContact(Contact):
 
     def world_force_map(self, state) -> tuple[np.ndarray, np.ndarray]:
         """``(Φ_f (3, 3), Φ_τ (3, 3))``: λ -> force on the robot and its moment about the origin."""
-        return np.eye(3), _skew(state.position(self.frame))
+        return np.eye(3), _skew(self.position(state))
 
 
 class SurfaceModel(Enum):

@@ -315,6 +315,11 @@ class WholeBodyController:
         self._solvers = [make_solver(self.solver_name) for _ in self._levels]
         self._reg = self.regularization * np.eye(nx)
 
+    def reset_solver(self) -> None:
+        """Forget the solvers' warm starts: the next tick solves from scratch (reproducible
+        episodes start with it)."""
+        self._solvers = [make_solver(self.solver_name) for _ in self._levels]
+
     # ------------------------------------------------------------------ the tick
     def build(self, q: np.ndarray, v: np.ndarray, t: float = 0.0) -> QpProblem:
         """Update the state at (q, v, t) and assemble the QP (inspectable, not solved)."""

@@ -139,11 +139,9 @@ class CartesianImpedance:
         self._stiffness = bounded_gain(stiffness, self.dim, "stiffness", self.stiffness_max)
         self._damping_diag = None if damping is None else as_gain(damping, self.dim, "damping")
         self.damping_ratio = as_gain(damping_ratio, self.dim, "damping_ratio")
+        self.integral_gain_max = _as_bound(integral_gain_max, self.dim, "integral_gain_max")
         self.integral_gain = bounded_gain(
-            integral_gain,
-            self.dim,
-            "integral_gain",
-            _as_bound(integral_gain_max, self.dim, "integral_gain_max"),
+            integral_gain, self.dim, "integral_gain", self.integral_gain_max
         )
         self.error_limit = (
             None if error_limit is None else as_limit(error_limit, self.dim, "error_limit")
@@ -213,6 +211,13 @@ class CartesianImpedance:
         self._stiffness = bounded_gain(stiffness, self.dim, "stiffness", self.stiffness_max)
         if self._damping_diag is None:
             self._damping = None
+
+    def set_integral_gain(self, integral_gain: float | np.ndarray) -> None:
+        """Change ``K_I`` (k,) or scalar [N/(m·s), N·m/(rad·s)], validated against
+        ``integral_gain_max``; the integral itself is kept. On an error nothing changes."""
+        self.integral_gain = bounded_gain(
+            integral_gain, self.dim, "integral_gain", self.integral_gain_max
+        )
 
     def set_inertia(self, Lambda: np.ndarray) -> None:
         """Set the task-space inertia ``Λ (k×k)`` [kg, kg·m²] (symmetric positive definite).
