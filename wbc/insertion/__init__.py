@@ -35,7 +35,6 @@ from .system import (
     Command,
     InsertionSystem,
     Observation,
-    PegTipTask,
 )
 
 __all__ = [
@@ -53,7 +52,6 @@ __all__ = [
     "HybridPolicy",
     "InsertionSystem",
     "Observation",
-    "PegTipTask",
     "Policy",
     "ResetPolicy",
     "VariableStiffnessPolicy",

@@ -52,7 +52,6 @@ __all__ = [
     "Command",
     "Observation",
     "InsertionSystem",
-    "PegTipTask",
     "interpolate_pose",
     "CLEARANCES_MM",
     "PEG_SIZE_FOR_CLEARANCE_MM",
@@ -134,24 +133,6 @@ class Observation:
     stiffness: np.ndarray
     target: pin.SE3
     goal: pin.SE3
-
-
-class PegTipTask(HybridForcePositionTask):
-    """The hybrid peg-tip task with a target that can move without forgetting the integrals.
-
-    :meth:`set_target` of the parent resets the impedance integral *and* the force integral;
-    :meth:`move_target` changes the target only (used for the per-tick interpolation), and
-    :meth:`reset_force_integral` clears the force loop when its axes change.
-    """
-
-    def move_target(self, transform_target_to_world: pin.SE3) -> None:
-        """New target pose (zero target twist), integrals kept."""
-        self.target = transform_target_to_world.copy()
-        self.target_velocity = np.zeros(6)
-        self.target_acceleration = np.zeros(6)
-
-    def reset_force_integral(self) -> None:
-        self._force_integral.reset()
 
 
 class InsertionSystem:
@@ -256,7 +237,7 @@ class InsertionSystem:
         impedance = CartesianImpedance.panda_insertion(
             STIFFNESS_MAX, integral_gain=0.0, integral_limit=integral_limit
         )
-        self.task = PegTipTask(
+        self.task = HybridForcePositionTask(
             "peg_tip",
             "peg_tip",
             impedance=impedance,
@@ -290,15 +271,13 @@ class InsertionSystem:
         """
         q = self.q_home if q is None else np.asarray(q, dtype=float)
         state = self.plant.reset(q)
-        # re-adding a task rebuilds the QP solvers: no warm start carried over, so an episode
-        # is reproducible bit for bit (WholeBodyController has no public "forget warm start")
-        self.controller.remove_task(self.posture.name)
-        self.controller.add_task(self.posture, level=2)
+        # no warm start carried over: an episode is reproducible bit for bit
+        self.controller.reset_solver()
         self.t0 = state.t
         pose = self.tip_pose(state.q)
         self.stiffness = STIFFNESS_MAX.copy()
         self.task.set_stiffness(self.stiffness)
-        self.task.impedance.integral_gain = np.zeros(6)
+        self.task.impedance.set_integral_gain(0.0)
         self.task.set_position_axes(np.ones(6, dtype=bool))
         self.task.set_target(pose)
         self.task.reset_force_integral()
@@ -383,7 +362,7 @@ class InsertionSystem:
             self._tick_in_command = 0
             self.task.impedance.reset()  # the integral restarts at each new target
         if not np.array_equal(ki, self.command.integral_gain):
-            self.task.impedance.integral_gain = ki
+            self.task.impedance.set_integral_gain(ki)
         if not np.array_equal(axes, self.command.force_axes):
             self.task.set_position_axes(~axes)
             self.task.reset_force_integral()
@@ -408,7 +387,9 @@ class InsertionSystem:
         if self._tick_in_command < self.interpolation_ticks:
             self._tick_in_command += 1
             s = self._tick_in_command / self.interpolation_ticks
-            self.task.move_target(interpolate_pose(self._start_target, self.command.target, s))
+            self.task.set_target(
+                interpolate_pose(self._start_target, self.command.target, s), new_target=False
+            )
         # stiffness: rate-limited toward the command (no torque jump)
         step = self.stiffness_rate * self.control_period_s
         self.stiffness += np.clip(self.command.stiffness - self.stiffness, -step, step)
