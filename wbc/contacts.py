@@ -111,6 +111,11 @@ class Contact:
         """Rows of the rigid-contact acceleration constraint."""
         return self.dim
 
+    @property
+    def uses_force_rows_for_motion(self) -> bool:
+        """The rigid-contact constraint reuses the force Jacobian and its drift."""
+        return self.rigid and self.n_motion == self.dim
+
     def motion_rows(self, state: RobotState) -> tuple[np.ndarray, np.ndarray]:
         """``(J_m, J̇_m v)`` of the acceleration constraint ``J_m q̈ + J̇_m v = 0``."""
         return self.jacobian(state), self.drift(state)
@@ -262,7 +267,6 @@ class SurfaceContact(Contact):
         self.half_width = float(half_width)
         self.model = model
         self.dim = 12 if model is SurfaceModel.CORNERS else 6
-        self._skews = np.zeros((4, 3, 3))
         #: corner positions in the contact frame (4, 3)
         self.corners_local = np.array(
             [
@@ -270,6 +274,12 @@ class SurfaceContact(Contact):
                 for sx, sy in ((1, 1), (1, -1), (-1, -1), (-1, 1))
             ]
         )
+        skews = np.zeros((4, 3, 3))  # [c_i]× of the corners in the contact frame
+        c = self.corners_local
+        skews[:, 0, 1], skews[:, 0, 2] = -c[:, 2], c[:, 1]
+        skews[:, 1, 0], skews[:, 1, 2] = c[:, 2], -c[:, 0]
+        skews[:, 2, 0], skews[:, 2, 1] = -c[:, 1], c[:, 0]
+        self._corner_skews = skews.reshape(12, 3)
 
     @property
     def n_motion(self) -> int:
@@ -287,23 +297,17 @@ class SurfaceContact(Contact):
     def _corner_offsets_world(self, state) -> np.ndarray:
         return self.corners_local @ state.rotation(self.frame).T  # (4, 3)
 
-    def _corner_skews(self, r: np.ndarray) -> np.ndarray:
-        """Stacked skew matrices ``[r_i]× (12, 3)`` of the four corner offsets ``r (4, 3)``."""
-        S = self._skews
-        S[:, 0, 1], S[:, 0, 2] = -r[:, 2], r[:, 1]
-        S[:, 1, 0], S[:, 1, 2] = r[:, 2], -r[:, 0]
-        S[:, 2, 0], S[:, 2, 1] = -r[:, 1], r[:, 0]
-        return S.reshape(12, 3)
-
     def jacobian(self, state):
         if self.model is SurfaceModel.WRENCH:
             return state.jacobian(self.frame, Reference.LOCAL)
         J = state.jacobian(self.frame, Reference.LOCAL_WORLD_ALIGNED)
-        S = self._corner_skews(self._corner_offsets_world(state))
-        # velocity of each corner p = o + r: v_o + ω × r = v_o − [r]× ω
-        out = np.tile(J[:3], (4, 1))
-        out -= S @ J[3:]
-        return out
+        R = state.rotation(self.frame)
+        # velocity of corner p_i = o + R c_i:  v_o − [R c_i]× ω = v_o − R [c_i]× Rᵀ ω
+        lever = np.matmul(R, (self._corner_skews @ (R.T @ J[3:])).reshape(4, 3, -1))
+        out = np.empty((4, 3, J.shape[1]))
+        out[:] = J[:3]
+        out -= lever
+        return out.reshape(12, -1)
 
     def drift(self, state):
         if self.model is SurfaceModel.WRENCH:
@@ -311,15 +315,9 @@ class SurfaceContact(Contact):
         a = state.drift(self.frame, Reference.LOCAL_WORLD_ALIGNED)
         w = state.velocity(self.frame, Reference.LOCAL_WORLD_ALIGNED)[3:]
         r = self._corner_offsets_world(state)
-        S = self._corner_skews(r)
-        # classical acceleration of p = o + r: a_o + α × r + ω × (ω × r),
-        # with ω × (ω × r) = (ω ωᵀ − |ω|² I) r
-        W = np.outer(w, w)
-        W.flat[::4] -= w @ w
-        acc = np.tile(a[:3], 4)
-        acc -= S @ a[3:]
-        acc += (r @ W).reshape(-1)
-        return acc
+        # classical acceleration of p = o + r: a_o + α × r + ω × (ω × r)
+        acc = a[:3] + np.cross(a[3:], r) + np.cross(w, np.cross(w, r))
+        return acc.reshape(-1)
 
     @property
     def n_inequalities(self) -> int:

@@ -330,7 +330,8 @@ class WholeBodyController:
         state = self.state
         for c, Jrows, drows in self._contact_rows:
             Jrows[:] = c.jacobian(state)
-            drows[:] = c.drift(state)
+            if c.uses_force_rows_for_motion:  # the drift is only needed by that constraint
+                drows[:] = c.drift(state)
         ctx = self._ctx
         for c, E, e, C, lo, up in self._blocks:
             c.fill(ctx, E, e, C, lo, up)
