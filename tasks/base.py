@@ -75,6 +75,9 @@ class MotionTask(Task):
     ``self.error_rate``; they may set ``self.acceleration_ff`` and ``self.velocity_ff``.
     """
 
+    J: np.ndarray  #: task Jacobian (k, nv), set by compute
+    drift: np.ndarray  #: J̇ v (k,), set by compute
+
     def __init__(
         self,
         name: str,

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 import pinocchio as pin
@@ -37,6 +38,9 @@ from .result import LevelReport, SolveResult
 from .robot import RobotModel
 from .solvers import QpSolver, make_solver
 from .state import RobotState
+
+if TYPE_CHECKING:
+    from wbc.tasks.base import Task
 
 __all__ = ["WholeBodyController", "QpProblem", "LevelRows"]
 
@@ -124,7 +128,7 @@ class WholeBodyController:
         self.cascade_tolerance = float(cascade_tolerance)
         self.fallback_damping = as_gain(fallback_damping, robot.na, "fallback_damping")
         self.state = RobotState(robot)
-        self._tasks: dict[str, tuple[object, int]] = {}
+        self._tasks: dict[str, tuple[Task, int]] = {}
         self._contacts: dict[str, Contact] = {}
         self._constraints: list[Constraint] = []
         if robot.floating_base:
@@ -142,7 +146,7 @@ class WholeBodyController:
 
     # ------------------------------------------------------------------ structure
     @property
-    def tasks(self) -> dict[str, tuple[object, int]]:
+    def tasks(self) -> dict[str, tuple[Task, int]]:
         """Task name -> (task, level)."""
         return dict(self._tasks)
 
@@ -243,7 +247,7 @@ class WholeBodyController:
         self._upper = np.zeros(sum(n_in))
         self._blocks = []
         r_eq = r_in = 0
-        for c, ke, ki in zip(self._constraints, n_eq, n_in, strict=True):
+        for con, ke, ki in zip(self._constraints, n_eq, n_in, strict=True):
             block = (
                 self._E[r_eq : r_eq + ke],
                 self._e[r_eq : r_eq + ke],
@@ -251,8 +255,8 @@ class WholeBodyController:
                 self._lower[r_in : r_in + ki],
                 self._upper[r_in : r_in + ki],
             )
-            c.init(layout, *block)
-            self._blocks.append((c, *block))
+            con.init(layout, *block)
+            self._blocks.append((con, *block))
             r_eq += ke
             r_in += ki
         by_level: dict[int, list] = {}
@@ -304,12 +308,13 @@ class WholeBodyController:
             )
         )
         self._dJc = np.zeros(self._Jc.shape[0])
-        self._contact_rows = []
+        self._contact_rows: list[tuple[Contact, np.ndarray, np.ndarray]] = []
         r = 0
         if self.formulation is Formulation.INVERSE_DYNAMICS:
-            for c in layout.contacts:
-                self._contact_rows.append((c, self._Jc[r : r + c.dim], self._dJc[r : r + c.dim]))
-                r += c.dim
+            for contact in layout.contacts:
+                rows = slice(r, r + contact.dim)
+                self._contact_rows.append((contact, self._Jc[rows], self._dJc[rows]))
+                r += contact.dim
         self._layout = layout
         self._ctx = TickContext(self.state, layout, self.dt, self._Jc, self._dJc)
         self._solvers = [make_solver(self.solver_name) for _ in self._levels]
@@ -328,13 +333,13 @@ class WholeBodyController:
 
     def _assemble(self) -> QpProblem:
         state = self.state
-        for c, Jrows, drows in self._contact_rows:
-            Jrows[:] = c.jacobian(state)
-            if c.uses_force_rows_for_motion:  # the drift is only needed by that constraint
-                drows[:] = c.drift(state)
+        for contact, Jrows, drows in self._contact_rows:
+            Jrows[:] = contact.jacobian(state)
+            if contact.uses_force_rows_for_motion:  # the drift is only needed by that constraint
+                drows[:] = contact.drift(state)
         ctx = self._ctx
-        for c, E, e, C, lo, up in self._blocks:
-            c.fill(ctx, E, e, C, lo, up)
+        for con, E, e, C, lo, up in self._blocks:
+            con.fill(ctx, E, e, C, lo, up)
         for t, A, b, sw in self._task_blocks:
             t.fill(ctx, A, b)
             np.sqrt(t.weight, out=sw)
@@ -406,7 +411,7 @@ class WholeBodyController:
                     f"{problem.levels[i - 1].level}"
                 )
                 break
-            x = sol.x
+            x = cast(np.ndarray, sol.x)  # a found solution always carries x
             x_levels[lv.level] = x
         return self._result(x, status, reports, total)
 

@@ -80,7 +80,7 @@ def _use_egl_when_headless() -> None:
                 from mujoco.egl import GLContext as EglContext
             except ImportError:  # no EGL library: the Renderer error below says so
                 return
-            module.GLContext = EglContext
+            module.GLContext = EglContext  # type: ignore[attr-defined]
 
 
 class Renderer:

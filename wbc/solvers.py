@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import proxsuite
@@ -117,7 +118,7 @@ class ProxsuiteSolver(QpSolver):
         self.eps_abs = float(eps_abs)
         self.eps_rel = float(eps_rel)
         self.max_iter = int(max_iter)
-        self._qp = None
+        self._qp: Any = None  # proxsuite.proxqp.dense.QP once built
         self._dims: tuple[int, int, int] | None = None
         self.n_builds = 0
         self.n_cold_retries = 0
