@@ -141,6 +141,5 @@ class ForceTask(Task):
         if ctx.layout.formulation is not Formulation.INVERSE_DYNAMICS:
             raise StructureError(f"force task {self.name!r} needs the inverse-dynamics formulation")
         A_lambda, target = self.compute_force_rows(ctx)
-        A[:, : ctx.layout.nv] = 0.0
-        A[:, ctx.layout.nv :] = A_lambda
+        A[:, ctx.layout.nv :] = A_lambda  # the q̈ columns stay zero (zeroed at allocation)
         b[:] = target

@@ -42,6 +42,10 @@ class FrameTask(MotionTask):
             raise InvalidInput(f"task {name!r}: the mask selects no axis")
         self.mask = mask
         self.rows = np.flatnonzero(mask)
+        # contiguous masks (all, position, orientation) select by slice: views, no copies
+        contiguous = self.rows[-1] - self.rows[0] + 1 == len(self.rows)
+        self._select = slice(self.rows[0], self.rows[-1] + 1) if contiguous else self.rows
+        self._needs_rotation = bool(mask[3:].any())
         super().__init__(name, int(mask.sum()), **kwargs)
         self.frame = frame
         self.local = bool(local)
@@ -118,9 +122,10 @@ class FrameTask(MotionTask):
         a6 = state.drift(self.frame, Reference.LOCAL_WORLD_ALIGNED)
         pose = state.placement(self.frame)
         R = pose.rotation
-        e6 = np.empty(6)
+        e6 = np.zeros(6)
         np.subtract(self.target.translation, pose.translation, out=e6[:3])
-        e6[3:] = pin.log3(self.target.rotation @ R.T)
+        if self._needs_rotation or self.local:
+            e6[3:] = pin.log3(self.target.rotation @ R.T)
         twist = J6 @ state.v
         ed6 = self.target_velocity - twist
         ff6 = self.target_acceleration
@@ -131,11 +136,7 @@ class FrameTask(MotionTask):
             vff6 = ed6 + rot @ twist
         else:
             vff6 = self.target_velocity
-        if self.rows.size == 6:  # no mask: views, no copies
-            self.J, self.drift, self.error, self.error_rate = J6, a6, e6, ed6
-            self.acceleration_ff, self.velocity_ff = ff6, vff6
-            return
-        r = self.rows
+        r = self._select
         self.J = J6[r]
         self.drift = a6[r]
         self.error = e6[r]

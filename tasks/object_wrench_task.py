@@ -85,4 +85,6 @@ class ObjectWrenchTask(ForceTask):
         A = self._A
         A[:, self._columns] = self.grasp_matrix(ctx.state)
         np.negative(A, out=A)
+        if self.rows.size == 6:
+            return A, self.target
         return A[self.rows], self.target[self.rows]

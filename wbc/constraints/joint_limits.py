@@ -59,6 +59,10 @@ class JointLimits(Constraint):
         self._act_v = robot.v_joints
         self._rows = np.arange(robot.na)
         self._cols = robot.actuated_v
+        self._limits = np.concatenate((self.q_upper, self.q_lower))
+        self._signs = np.concatenate((np.ones(robot.na), -np.ones(robot.na)))
+        self._v_limit2 = np.concatenate((self.v_limit, self.v_limit))
+        self._d = np.empty(2 * robot.na)
 
     def n_in(self, layout: Layout) -> int:
         return len(self._rows)
@@ -67,24 +71,20 @@ class JointLimits(Constraint):
         C[self._rows, self._cols] = 1.0
 
     def bounds(self, q: np.ndarray, v: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        """Acceleration bounds (na,), (na,) for the actuated joints at (q, v).
-
-        Infinite limits give infinite bounds (no NaN can arise: distances are clamped at 0).
-        """
+        """Acceleration bounds ``(lower (na,), upper (na,))`` of the actuated joints at (q, v)."""
         qa, va = q[self._act_q], v[self._act_v]
-        inv_dt = 1.0 / dt
-        d_up = np.maximum(self.q_upper - qa, 0.0)  # distance to each limit (0 past it)
-        d_lo = np.maximum(qa - self.q_lower, 0.0)
-        two_a = 2.0 * self.a_brake
-        # allowed speed toward a limit: the velocity limit, the speed from which a_brake stops
-        # the joint at the limit, and the speed that reaches the limit in exactly one step
-        v_up = np.minimum(np.sqrt(two_a * d_up), d_up * inv_dt)
-        v_lo = np.minimum(np.sqrt(two_a * d_lo), d_lo * inv_dt)
-        np.minimum(v_up, self.v_limit, out=v_up)
-        np.minimum(v_lo, self.v_limit, out=v_lo)
-        # v⁺ = v + q̈ dt within [−v_lo, v_up]; the box is never empty since v_up, v_lo >= 0
-        upper = (v_up - va) * inv_dt
-        lower = (-v_lo - va) * inv_dt
+        n = len(qa)
+        d = self._d  # (2 na,): distances to the upper limits, then to the lower ones (0 past)
+        np.subtract(self._limits, np.concatenate((qa, qa)), out=d)
+        d *= self._signs
+        np.maximum(d, 0.0, out=d)
+        # allowed speed toward each limit: min(sqrt(2 a_brake d), d / dt, v_max)
+        allowed = np.sqrt(d * (2.0 * self.a_brake))
+        np.minimum(allowed, d * (1.0 / dt), out=allowed)
+        np.minimum(allowed, self._v_limit2, out=allowed)
+        # v⁺ = v + q̈ dt within [−allowed_lo, allowed_up]: never empty since allowed >= 0
+        upper = (allowed[:n] - va) / dt
+        lower = (-allowed[n:] - va) / dt
         return lower, upper
 
     def fill(self, ctx, E, e, C, lower, upper):
