@@ -33,27 +33,28 @@ from enum import Enum
 import numpy as np
 import pinocchio as pin
 
-from wbc.constraints import TorqueLimits
 from wbc.contacts import PointContact
 from wbc.control import PD
 from wbc.controller import WholeBodyController
 from wbc.errors import InvalidInput
-from wbc.grasp import grasp_matrix, internal_force_projector
+from wbc.grasp import grasp_matrix
 from wbc.pid import PID, ClippedIntegral
 from wbc.result import SolveResult
 from wbc.tasks import ContactForceTask, FrameTask, ObjectWrenchTask, SqueezeForceTask
+from wbc.tasks.base import Task
 
 __all__ = [
     "GraspMode",
     "Gains",
     "TriFingerController",
-    "SurfaceWrenchTask",
-    "SurfaceSqueezeTask",
     "GRAVITY_MPS2",
+    "GraspCouplingTask",
     "cross",
 ]
 
 GRAVITY_MPS2 = 9.81
+#: lever arm [m] that scales the moment rows of the wrench task to force units
+MOMENT_ARM_M = 0.03
 
 
 class GraspMode(Enum):
@@ -87,11 +88,13 @@ class Gains:
     min_normal_force_N: float = 0.3
     max_normal_force_N: float = 6.0
     squeeze_force_N: float = 1.0
-    friction_mu: float = 0.6  #: friction coefficient of the cones in the QP (the plant has 0.8)
+    friction_mu: float = 0.75  #: friction coefficient of the cones in the QP (the plant has 0.8)
     touch_threshold_N: float = 0.1  #: fingertip sensor level that means contact
     wrench_weight: float = 100.0
     squeeze_weight: float = 1.0
     tip_weight: float = 1.0
+    coupling_weight: float = 1e4  #: grasp coupling rows [m/s²]
+    hold_weight: float = 1e-3  #: fingertip tasks of the fingers in contact, once coupled
     sp_kp: float = 400.0  #: superposition: fingertip PID on the object error [1/s²]
     sp_ki: float = 600.0  #: [1/s³]
     sp_kd: float = 30.0  #: [1/s]
@@ -128,45 +131,68 @@ def _set_tip_target(task: FrameTask, position, velocity=None, acceleration=None)
     task.target_acceleration[:3] = 0.0 if acceleration is None else acceleration
 
 
-def _surface_points(state, contacts, radius: float) -> np.ndarray:
-    """(n, 3) contact points on the object surface: tip centre − radius · outward normal."""
-    return np.array([state.position(c.frame) - radius * c.normal for c in contacts])
+class GraspCouplingTask(Task):
+    """The fingertips ride on the free object: their contact points accelerate with it.
 
+    With the object's inverse mass ``W⁻¹ = diag(I₃/m, I_w⁻¹)`` and the forces on it ``−G λ``,
+    the object acceleration is ``[a; α] = −W⁻¹ G λ + [−g e_z; −I_w⁻¹ (ω × I_w ω)]`` and each
+    contact point moves as ``a + α × r_i + ω × (ω × r_i)``, i.e. ``Gᵀ [a; α] + ω × (ω × r_i)``.
+    Rows (3 per contact, m/s²), linear in ``x = [q̈; λ]``:
 
-class SurfaceWrenchTask(ObjectWrenchTask):
-    """:class:`ObjectWrenchTask` with the forces applied on the object's surface.
+    .. math:: J_c q̈ + Gᵀ W⁻¹ G λ = −J̇_c v + Gᵀ [−g e_z; −I_w⁻¹(ω × I_w ω)] + ω × (ω × r)
 
-    The contact frames are the fingertip *centres*; the forces act ``tip_radius`` further in,
-    where the sphere touches the face. Tangential forces have a moment arm there that differs
-    by ``tip_radius`` from the one at the centre: this task uses the surface points.
+    So the contact forces the QP chooses are the ones the plant will produce (rigid grasp, no
+    slip, object off the table), and a wrench task on λ is realised as commanded.
+
+    Args:
+        contacts: the point contacts on the object (with ``surface_offset``).
+        mass: object mass [kg]; inertia: (3, 3) body-frame inertia [kg m²].
     """
 
-    def __init__(self, name, contacts: list[PointContact], tip_radius: float, **kwargs):
-        super().__init__(name, [c.name for c in contacts], **kwargs)
-        self._contacts = list(contacts)
-        self.tip_radius = float(tip_radius)
+    unit = "m/s²"
 
-    def grasp_matrix(self, state) -> np.ndarray:
-        return grasp_matrix(_surface_points(state, self._contacts, self.tip_radius), self.center)
+    def __init__(self, name, contacts, mass: float, inertia: np.ndarray, *, weight=1.0):
+        self.contacts = list(contacts)
+        super().__init__(name, 3 * len(self.contacts), weight=weight)
+        self.mass = float(mass)
+        self.inertia = np.asarray(inertia, dtype=float)
+        self.center = np.zeros(3)
+        self.rotation = np.eye(3)
+        self.omega = np.zeros(3)
 
+    def set_object_state(self, center, rotation, angular_velocity) -> None:
+        """Object centre (3,) [m], rotation (3, 3) and angular velocity (3,) [rad/s] (world)."""
+        self.center, self.rotation, self.omega = center, rotation, angular_velocity
 
-class SurfaceSqueezeTask(SqueezeForceTask):
-    """:class:`SqueezeForceTask` whose internal-force projector uses the surface points."""
+    def check(self, layout) -> None:
+        names = [c.name for c in layout.contacts]
+        self._rows = np.concatenate(
+            [np.arange(3 * names.index(c.name), 3 * names.index(c.name) + 3) for c in self.contacts]
+        )
+        self._cols = np.concatenate(
+            [
+                np.arange(layout.force_slice(c.name).start, layout.force_slice(c.name).stop)
+                for c in self.contacts
+            ]
+        )
 
-    def __init__(self, name, contacts: list[PointContact], tip_radius: float, **kwargs):
-        super().__init__(name, [c.name for c in contacts], **kwargs)
-        self._contacts = list(contacts)
-        self.tip_radius = float(tip_radius)
-
-    def compute_force_rows(self, ctx):
-        layout = ctx.layout
-        points = _surface_points(ctx.state, self._contacts, self.tip_radius)
-        P = internal_force_projector(grasp_matrix(points, self.center))
-        pattern = self.normal_force * np.concatenate([c.normal for c in self._contacts])
-        A = np.zeros((self.dim, layout.n_forces))
-        for i, c in enumerate(self._contacts):
-            A[:, layout.force_slice_in_lambda(c.name)] = P[:, 3 * i : 3 * i + 3]
-        return A, P @ pattern
+    def fill(self, ctx, A, b) -> None:
+        state, nv = ctx.state, ctx.layout.nv
+        points = np.array([c.position(state) for c in self.contacts])
+        G = grasp_matrix(points, self.center)
+        R, w = self.rotation, self.omega
+        inertia_w = R @ self.inertia @ R.T
+        inv_w = R @ np.linalg.inv(self.inertia) @ R.T
+        Winv = np.zeros((6, 6))
+        Winv[:3, :3] = np.eye(3) / self.mass
+        Winv[3:, 3:] = inv_w
+        A[:] = 0.0
+        A[:, :nv] = ctx.contact_jacobian[self._rows]
+        A[:, self._cols] = G.T @ Winv @ G
+        bias = np.r_[0.0, 0.0, -GRAVITY_MPS2, -inv_w @ np.cross(w, inertia_w @ w)]
+        r = points - self.center
+        centripetal = np.cross(w, np.cross(w, r))
+        b[:] = G.T @ bias + centripetal.reshape(-1) - ctx.contact_drift[self._rows]
 
 
 class TriFingerController:
@@ -207,11 +233,7 @@ class TriFingerController:
         self.object_half_sizes = 0.5 * np.array(scene.params[f"{obj}_size_m"])
         self.tip_radius = float(scene.params["tip_radius_m"])
         self.frames = [scene.frames[f"fingertip{i}"] for i in range(3)]
-        limit = float(scene.params["torque_limit_Nm"])
-        self.wbc = WholeBodyController(self.robot, dt=dt, torque_limits=False)
-        self.wbc.add_constraint(
-            TorqueLimits(self.robot, dict.fromkeys(self.robot.joint_names, limit))
-        )
+        self.wbc = WholeBodyController(self.robot, dt=dt)  # torque limits: model effort limits
         g = self.gains
         self.tip_tasks = [
             FrameTask.position(f"tip{i}", frame, kp=g.tip_kp, kd=g.tip_kd, weight=g.tip_weight)
@@ -226,6 +248,8 @@ class TriFingerController:
                 mu=g.friction_mu,
                 min_normal_force=g.min_normal_force_N,
                 max_normal_force=g.max_normal_force_N,
+                friction_facets=8,
+                surface_offset=self.tip_radius,
                 rigid=False,
             )
             for i, frame in enumerate(self.frames)
@@ -234,6 +258,7 @@ class TriFingerController:
         self._force_tasks: list = []
         self.wrench_task: ObjectWrenchTask | None = None
         self.squeeze_task: SqueezeForceTask | None = None
+        self.coupling_task: GraspCouplingTask | None = None
         self.object_pid = PID(
             np.array([g.object_kp_xy, g.object_kp_xy, g.object_kp_z]),
             np.array([g.object_ki_xy, g.object_ki_xy, g.object_ki_z]),
@@ -256,7 +281,9 @@ class TriFingerController:
         for task in self._force_tasks:
             self.wbc.remove_task(task.name)
         self._force_tasks = []
-        self.wrench_task = self.squeeze_task = None
+        self.wrench_task = self.squeeze_task = self.coupling_task = None
+        for task in self.tip_tasks:
+            task.set_weight(self.gains.tip_weight)
         for i in self.fingers:
             self.wbc.remove_contact(self.contacts[i].name)
         self.fingers = ()
@@ -272,16 +299,11 @@ class TriFingerController:
         self.fingers = tuple(fingers)
         names = [self.contacts[i].name for i in fingers]
         if self.mode is GraspMode.QP:
-            active = [self.contacts[i] for i in fingers]
-            self.wrench_task = SurfaceWrenchTask(
-                "object_wrench", active, self.tip_radius, weight=g.wrench_weight
-            )
-            self.squeeze_task = SurfaceSqueezeTask(
-                "squeeze",
-                active,
-                self.tip_radius,
-                normal_force=g.squeeze_force_N,
-                weight=g.squeeze_weight,
+            # moments weighted as forces at a lever arm of MOMENT_ARM_M
+            weight = g.wrench_weight * np.r_[np.ones(3), np.full(3, MOMENT_ARM_M**-2)]
+            self.wrench_task = ObjectWrenchTask("object_wrench", names, weight=weight)
+            self.squeeze_task = SqueezeForceTask(
+                "squeeze", names, normal_force=g.squeeze_force_N, weight=g.squeeze_weight
             )
             self._force_tasks = [self.wrench_task, self.squeeze_task]
         else:
@@ -293,6 +315,24 @@ class TriFingerController:
         self.object_pid.reset()
         self.sp_integral.reset()
         self._set_tip_gains(g.hold_kp, g.hold_kd)
+
+    def couple(self) -> None:
+        """The object is held (QP mode): add the :class:`GraspCouplingTask`; the fingertip
+        tasks of the fingers in contact drop to ``hold_weight`` (the coupling moves them)."""
+        if self.mode is not GraspMode.QP or self.coupling_task is not None:
+            return
+        g = self.gains
+        self.coupling_task = GraspCouplingTask(
+            "coupling",
+            [self.contacts[i] for i in self.fingers],
+            self.object_mass,
+            self.object_inertia,
+            weight=g.coupling_weight,
+        )
+        self._force_tasks.append(self.coupling_task)
+        self.wbc.add_task(self.coupling_task, level=1)
+        for i in self.fingers:
+            self.tip_tasks[i].set_weight(g.hold_weight)
 
     # ------------------------------------------------------------------ references
     def set_free_targets(self, positions, velocities=None, accelerations=None, fingers=None):
@@ -352,10 +392,11 @@ class TriFingerController:
             self.wrench_task.set_target(wrench)
             self.squeeze_task.set_object_center(estimate.position)
             omega = estimate.angular_velocity
+            if self.coupling_task is not None:
+                self.coupling_task.set_object_state(estimate.position, estimate.rotation, omega)
             for k, i in enumerate(self.fingers):
-                # the tips move with the object; the rotation's feedforward is left out (when
-                # the object does not turn as commanded it would press the tips against it)
-                a_tip = acc + cross(omega, cross(omega, r[k]))
+                # the tips ride on the object: a_tip = a* + α* × r + ω × (ω × r)
+                a_tip = acc + cross(alpha, r[k]) + cross(omega, cross(omega, r[k]))
                 v_tip = estimate.velocity + cross(omega, r[k])
                 _set_tip_target(self.tip_tasks[i], tips_world[k], v_tip, a_tip)
         else:
@@ -388,6 +429,6 @@ class TriFingerController:
         if not self.fingers:
             return np.zeros(6)
         active = [self.contacts[i] for i in self.fingers]
-        points = _surface_points(self.wbc.state, active, self.tip_radius)
+        points = np.array([c.position(self.wbc.state) for c in active])
         lam = np.concatenate([result.forces[c.name] for c in active])
         return -grasp_matrix(points, center) @ lam

@@ -34,8 +34,21 @@ __all__ = ["TriFingerSystem", "STATES"]
 STATES = ("reset", "align", "lower", "into", "goal", "place")
 _CLEARANCE_M = 0.025  # pre-grasp distance of the tip surface from the face [m]
 _ABOVE_M = 0.03  # height of the align points above the object's top [m]
-_PRESS_M = 0.012  # how far inside the face the Into targets are [m]
+_PRESS_M = 0.006  # how far inside the face the Into targets are [m]
 _LIFT_M = 0.015  # the object travels this much above the higher of start and goal [m]
+
+
+def level_rotation(rotation: np.ndarray) -> np.ndarray:
+    """The face-up orientation (3, 3) nearest to ``rotation``: its most vertical axis turned
+    onto the world z axis by the smallest rotation."""
+    k = int(np.argmax(np.abs(rotation[2])))
+    axis = rotation[:, k] * np.sign(rotation[2, k])
+    tilt = np.cross(axis, [0.0, 0.0, 1.0])
+    s = float(np.linalg.norm(tilt))
+    if s < 1e-12:
+        return rotation.copy()
+    angle = float(np.arctan2(s, axis[2]))
+    return pin.exp3(tilt / s * angle) @ rotation
 
 
 def _quat_to_rotation(q: np.ndarray) -> np.ndarray:
@@ -201,9 +214,10 @@ class TriFingerSystem:
         self._traj = MinJerk.with_speed(self.tips, targets, self.t, self.gains.tip_speed_mps)
 
     def _enter_into(self, _ctx=None) -> None:
+        # free fingertip motion onto the faces (a few mm inside): the contacts and the force
+        # tasks start in Goal, when every finger touches
         est = self.estimator.estimate
         normals = self.plan.normals_world(est.rotation)
-        self.ctrl.grasp(self.plan.fingers, normals)
         inside = self.plan.tips_world(est.position, est.rotation) - _PRESS_M * normals
         targets = self.tips.copy()
         targets[list(self.plan.fingers)] = inside
@@ -213,16 +227,6 @@ class TriFingerSystem:
     def _update_into(self, _ctx=None) -> None:
         p, v, a = self._traj(self.t)
         self.ctrl.set_free_targets(p, v, a)
-        est = self.estimator.estimate
-        normals = self.plan.normals_world(est.rotation)
-        self.ctrl.set_normals(normals)
-        if self.ctrl.mode is GraspMode.QP:
-            self.ctrl.wrench_task.set_object_center(est.position)
-            self.ctrl.squeeze_task.set_object_center(est.position)
-            self.ctrl.wrench_task.set_target(np.zeros(6))
-        else:
-            for task, n in zip(self.ctrl._force_tasks, normals, strict=True):
-                task.set_target(self.gains.sp_inward_force_N * n)
 
     def _closed(self, _ctx=None) -> bool:
         touching = bool(np.all(self.touch[list(self.plan.fingers)] > self.gains.touch_threshold_N))
@@ -237,6 +241,8 @@ class TriFingerSystem:
         f = list(self.plan.fingers)
         self.estimator.set_grasp(self.plan.fingers, self.tips, self.t)
         est = self.estimator.estimate
+        self.ctrl.grasp(self.plan.fingers, self.plan.normals_world(est.rotation))
+        self.ctrl.couple()
         # the tips' places on the object: where they are now
         self._tips_local = (self.tips[f] - est.position) @ est.rotation
         self._normals_local = self.plan.normals_local
@@ -244,7 +250,7 @@ class TriFingerSystem:
         position = prim.position.copy()
         nan = np.isnan(position)
         position[nan] = est.position[nan]
-        rotation = prim.rotation if self.level == 4 else est.rotation
+        rotation = prim.rotation if self.level == 4 else level_rotation(est.rotation)
         # lift off the table first, travel above it, then down to the goal height
         lift = max(est.position[2], position[2]) + _LIFT_M
         far = np.linalg.norm(position[:2] - est.position[:2]) > 0.01

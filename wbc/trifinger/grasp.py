@@ -97,7 +97,7 @@ def plan_grasp(
     rotation_axis: np.ndarray | None = None,
     tip_radius: float = 0.01,
     n_fingers: int | None = None,
-    low_contact: float = 0.4,
+    low_contact: float = 0.0,
 ) -> GraspPlan:
     """Choose the faces and fingers of a grasp.
 
