@@ -34,7 +34,8 @@ __all__ = ["TriFingerSystem", "STATES"]
 STATES = ("reset", "align", "lower", "into", "goal", "place")
 _CLEARANCE_M = 0.025  # pre-grasp distance of the tip surface from the face [m]
 _ABOVE_M = 0.03  # height of the align points above the object's top [m]
-_PRESS_M = 0.006  # how far inside the face the Into targets are [m]
+_PRESS_M = 0.02  # how far inside the face the Into targets go at most [m]
+_PRESS_SPEED_MPS = 0.02  # speed of the Into targets into the faces [m/s]
 _LIFT_M = 0.015  # the object travels this much above the higher of start and goal [m]
 
 
@@ -214,19 +215,26 @@ class TriFingerSystem:
         self._traj = MinJerk.with_speed(self.tips, targets, self.t, self.gains.tip_speed_mps)
 
     def _enter_into(self, _ctx=None) -> None:
-        # free fingertip motion onto the faces (a few mm inside): the contacts and the force
-        # tasks start in Goal, when every finger touches
+        # free fingertip motion onto the faces, then deeper at _PRESS_SPEED_MPS until that
+        # finger's sensor trips (each finger stops pressing on its own: balanced pushes); the
+        # contacts and the force tasks start in Goal, when every finger touches
         est = self.estimator.estimate
-        normals = self.plan.normals_world(est.rotation)
-        inside = self.plan.tips_world(est.position, est.rotation) - _PRESS_M * normals
-        targets = self.tips.copy()
-        targets[list(self.plan.fingers)] = inside
-        self._traj = MinJerk(self.tips, targets, self.t, 0.35)
+        self._into_normals = self.plan.normals_world(est.rotation)
+        self._into_faces = self.plan.tips_world(est.position, est.rotation)
+        self._press_m = np.zeros(len(self.plan.fingers))
+        self._into_last_t = self.t
         self._touch_since = None
 
     def _update_into(self, _ctx=None) -> None:
-        p, v, a = self._traj(self.t)
-        self.ctrl.set_free_targets(p, v, a)
+        f = list(self.plan.fingers)
+        dt = self.t - self._into_last_t
+        self._into_last_t = self.t
+        pressing = self.touch[f] <= self.gains.touch_threshold_N
+        self._press_m = np.minimum(self._press_m + pressing * _PRESS_SPEED_MPS * dt, _PRESS_M)
+        targets = self.tips.copy()
+        targets[f] = self._into_faces - self._press_m[:, None] * self._into_normals
+        targets[list(self.plan.resting)] = self.home_tips[list(self.plan.resting)]
+        self.ctrl.set_free_targets(targets)
 
     def _closed(self, _ctx=None) -> bool:
         touching = bool(np.all(self.touch[list(self.plan.fingers)] > self.gains.touch_threshold_N))
