@@ -50,6 +50,16 @@ class Task:
         """Write the task's rows ``A (k, nx)`` and ``b (k,)`` in place."""
         raise NotImplementedError
 
+    def _vector(self, value, size: int, what: str) -> np.ndarray:
+        """``value`` as a finite float array of shape (size,), or :class:`InvalidInput` naming
+        the task, the quantity and the bad value."""
+        arr = np.asarray(value, dtype=float)
+        if arr.shape != (size,) or not np.all(np.isfinite(arr)):
+            raise InvalidInput(
+                f"task {self.name!r}: {what} must be {size} finite numbers, got {value!r}"
+            )
+        return arr
+
     def frames(self) -> list[str]:
         """Names of the Pinocchio frames the task reads (validated when it is added)."""
         return [getattr(self, a) for a in ("frame", "frame_a", "frame_b") if hasattr(self, a)]

@@ -21,11 +21,7 @@ class ContactForceTask(ForceTask):
         self.target = np.zeros(dim)
 
     def set_target(self, force) -> None:
-        f = np.asarray(force, dtype=float)
-        if f.shape != (self.dim,) or not np.all(np.isfinite(f)):
-            raise InvalidInput(
-                f"task {self.name!r}: force target must be {self.dim} finite numbers, got {f}"
-            )
+        f = self._vector(force, self.dim, "force target")
         self.target = f
 
     def check(self, layout) -> None:

@@ -96,9 +96,7 @@ class FrameTask(MotionTask):
     ) -> None:
         """Set only the target position (3,) [m] (orientation target unchanged); see
         :meth:`set_target` for ``new_target``."""
-        p = np.asarray(position, dtype=float)
-        if p.shape != (3,) or not np.all(np.isfinite(p)):
-            raise InvalidInput(f"task {self.name!r}: position must be 3 finite numbers, got {p}")
+        p = self._vector(position, 3, "position")
         target = self.target.copy()
         target.translation = p
         v6 = np.zeros(6) if velocity is None else np.r_[np.asarray(velocity, float), 0, 0, 0]
@@ -110,12 +108,7 @@ class FrameTask(MotionTask):
     def _vec6(self, value, what):
         if value is None:
             return np.zeros(6)
-        arr = np.asarray(value, dtype=float)
-        if arr.shape != (6,) or not np.all(np.isfinite(arr)):
-            raise InvalidInput(
-                f"task {self.name!r}: target {what} must be 6 finite numbers, got {arr}"
-            )
-        return arr
+        return self._vector(value, 6, f"target {what}")
 
     def compute(self, state) -> None:
         J6 = state.jacobian(self.frame, Reference.LOCAL_WORLD_ALIGNED)

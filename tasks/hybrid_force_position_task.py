@@ -78,20 +78,12 @@ class HybridForcePositionTask(CartesianImpedanceTask):
 
     def set_force_target(self, wrench_task) -> None:
         """Desired wrench the robot applies on the environment (6,) [N; N·m], task axes."""
-        w = np.asarray(wrench_task, dtype=float)
-        if w.shape != (6,) or not np.all(np.isfinite(w)):
-            raise InvalidInput(
-                f"task {self.name!r}: force target must be 6 finite numbers, got {w}"
-            )
+        w = self._vector(wrench_task, 6, "force target")
         self.force_target = w
 
     def set_measured_wrench(self, wrench_world) -> None:
         """Measured wrench the robot applies on the environment (6,), world axes [N; N·m]."""
-        w = np.asarray(wrench_world, dtype=float)
-        if w.shape != (6,) or not np.all(np.isfinite(w)):
-            raise InvalidInput(
-                f"task {self.name!r}: measured wrench must be 6 finite numbers, got {w}"
-            )
+        w = self._vector(wrench_world, 6, "measured wrench")
         self.measured = w
 
     def _new_target(self) -> None:

@@ -45,7 +45,7 @@ class JointTask(MotionTask):
         self.target_velocity = np.zeros(len(names))
         self.target_acceleration = np.zeros(len(names))
 
-    def _vector(self, value, what: str) -> np.ndarray:
+    def _joint_vector(self, value, what: str) -> np.ndarray:
         arr = np.zeros(self.dim) if value is None else np.asarray(value, dtype=float)
         if arr.shape != (self.dim,) or not np.all(np.isfinite(arr)):
             raise InvalidInput(
@@ -57,9 +57,9 @@ class JointTask(MotionTask):
     def set_trajectory_point(self, position, velocity=None, acceleration=None) -> None:
         """Targets (k,) in the order of ``self.joints`` [rad, rad/s, rad/s²]."""
         values = (
-            self._vector(position, "position"),
-            self._vector(velocity, "velocity"),
-            self._vector(acceleration, "acceleration"),
+            self._joint_vector(position, "position"),
+            self._joint_vector(velocity, "velocity"),
+            self._joint_vector(acceleration, "acceleration"),
         )
         self.target, self.target_velocity, self.target_acceleration = values
 

@@ -44,18 +44,12 @@ class ObjectWrenchTask(ForceTask):
         self.target = np.zeros(6)
 
     def set_object_center(self, center) -> None:
-        c = np.asarray(center, dtype=float)
-        if c.shape != (3,) or not np.all(np.isfinite(c)):
-            raise InvalidInput(
-                f"task {self.name!r}: object centre must be 3 finite numbers, got {c}"
-            )
+        c = self._vector(center, 3, "object centre")
         self.center = c
 
     def set_target(self, wrench) -> None:
         """Desired wrench on the object (6,) [N; N·m] about its centre, world axes."""
-        w = np.asarray(wrench, dtype=float)
-        if w.shape != (6,) or not np.all(np.isfinite(w)):
-            raise InvalidInput(f"task {self.name!r}: wrench must be 6 finite numbers, got {w}")
+        w = self._vector(wrench, 6, "wrench")
         self.target = w
 
     def check(self, layout) -> None:

@@ -45,11 +45,7 @@ class SqueezeForceTask(ForceTask):
         self.normal_force = float(normal_force)
 
     def set_object_center(self, center) -> None:
-        c = np.asarray(center, dtype=float)
-        if c.shape != (3,) or not np.all(np.isfinite(c)):
-            raise InvalidInput(
-                f"task {self.name!r}: object centre must be 3 finite numbers, got {c}"
-            )
+        c = self._vector(center, 3, "object centre")
         self.center = c
 
     def check(self, layout) -> None:

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from wbc.errors import InvalidInput
 from wbc.formulation import Formulation
 
 from .base import Task
@@ -30,11 +29,7 @@ class TorqueTask(Task):
             self.set_target(target)
 
     def set_target(self, tau) -> None:
-        t = np.asarray(tau, dtype=float)
-        if t.shape != (self.dim,) or not np.all(np.isfinite(t)):
-            raise InvalidInput(
-                f"task {self.name!r}: torque target must be {self.dim} finite numbers"
-            )
+        t = self._vector(tau, self.dim, "torque target")
         self.target = t
 
     def supports(self, formulation: Formulation) -> bool:

@@ -6,8 +6,6 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from wbc.errors import InvalidInput
-
 from .base import ForceTask
 
 __all__ = ["ZmpTask"]
@@ -43,11 +41,7 @@ class ZmpTask(ForceTask):
         self.target = np.zeros(2)
 
     def set_target(self, zmp_xy) -> None:
-        z = np.asarray(zmp_xy, dtype=float)
-        if z.shape != (2,) or not np.all(np.isfinite(z)):
-            raise InvalidInput(
-                f"task {self.name!r}: ZMP target must be 2 finite numbers [m], got {z}"
-            )
+        z = self._vector(zmp_xy, 2, "ZMP target [m]")
         self.target = z
 
     def check(self, layout) -> None:

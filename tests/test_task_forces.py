@@ -388,7 +388,7 @@ def test_input_errors():
     f = ContactForceTask("f", names[0])
     with pytest.raises(InvalidInput, match="force target must be 3 finite numbers"):
         f.set_target([1.0, 2.0])
-    with pytest.raises(InvalidInput, match=r"ZMP target must be 2 finite numbers \[m\]"):
+    with pytest.raises(InvalidInput, match=r"ZMP target \[m\] must be 2 finite numbers"):
         ZmpTask().set_target([0.0, 0.0, 0.0])
     with pytest.raises(InvalidInput, match="torque target must be 9 finite numbers"):
         TorqueTask("tau", robot, target=np.zeros(7))
