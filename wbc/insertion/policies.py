@@ -179,10 +179,13 @@ class VariableStiffnessPolicy(Policy):
 
 
 class HybridPhase(enum.Enum):
-    RISE = "rise"
-    TRANSFER = "transfer"
-    ALIGN = "align"
-    DESCEND = "descend"
+    """Phases of :class:`HybridPolicy`."""
+
+    RISE = "rise"  # straight up until the peg clears the base's surface
+    TRANSFER = "transfer"  # sideways at the clearance height to above the hole
+    DESCEND = "descend"  # down the hole axis, slowing near the surface, aligning on the way
+    SEARCH = "search"  # on the rim: press along the axis, align + small lateral search
+    INSERT = "insert"  # in the hole: press along the axis, compliant sideways
 
 
 def _toward(start: np.ndarray, goal: np.ndarray, max_step: float) -> np.ndarray:
@@ -191,22 +194,45 @@ def _toward(start: np.ndarray, goal: np.ndarray, max_step: float) -> np.ndarray:
     return goal.copy() if dist <= max_step else start + delta * (max_step / dist)
 
 
-class HybridPolicy(Policy):
-    """Hybrid force-position insertion that also starts from below the base's surface.
+def _clip_norm(vector: np.ndarray, limit: float) -> np.ndarray:
+    norm = float(np.linalg.norm(vector))
+    return vector if norm <= limit else vector * (limit / norm)
 
-    Phases (:class:`HybridPhase`): RISE straight up to ``clear_height_m`` above the surface
-    (only if the tip is below ``surface + margin`` and not over the hole), TRANSFER along a
-    straight line to the hover point ``hover_height_m`` above the entrance, ALIGN (set-point
-    correction ``target += gain (goal − measured)`` on x, y and the rotation until the lateral
-    error is below ``align_tol_m`` and the rotation error below ``align_tol_rad``), DESCEND
-    (z force controlled: ``push_force_n`` downward until the tip is in the hole, with the
-    lateral set-point correction going on, so a peg that lands on the rim slides over the
-    hole while pressed and drops in; inside the hole ``insert_force_n`` downward and the
-    lateral stiffness at ``inside_stiffness`` so the walls guide the peg).
+
+class HybridPolicy(Policy):
+    """Hybrid force-position insertion, also from starts below the base's surface.
+
+    Phases (:class:`HybridPhase`):
+
+    * RISE (start below ``surface + clear_height_m`` and not over the hole): the target goes
+      straight up to the clearance height; sideways motion starts once the tip is above it.
+    * TRANSFER: a straight line at ``transfer_speed_m_s`` to the point above the hole at the
+      transfer height (the start height, at least the clearance height).
+    * DESCEND: down the hole axis with impedance on every axis. The target speed drops
+      linearly from ``descend_speed_m_s`` to ``contact_speed_m_s`` over the last
+      ``slow_height_m`` above the surface, and the target leads the measured tip by at most
+      ``max_lead_m`` (so a landing on the rim pushes with at most ``K_z max_lead_m``).
+      On the way the lateral and rotation set points are corrected at 10 Hz,
+      ``offset += correction_gain (goal − measured)`` (clipped): the joint friction of a
+      steady descent is constant, so the correction converges before the surface and the
+      peg usually enters without touching the rim.
+    * SEARCH (landed on the rim: ``−f_z > contact_force_n``): the hole axis (world z, the
+      hole's axis) is force controlled at ``push_force_n`` down; laterally the set-point
+      correction continues plus a Lissajous search of amplitude ``search_amplitude_m``.
+    * INSERT (tip below the entrance within the clearance): ``insert_force_n`` down the axis,
+      lateral stiffness ``inside_stiffness`` so the walls guide the peg.
 
     Args:
-        speed_m_s: transfer and rise speed of the target [m/s].
-        correction_gain: set-point correction per step [-] (0..1).
+        clear_height_m: tip height above the surface for sideways motion [m].
+        transfer_speed_m_s: target speed of RISE and TRANSFER [m/s].
+        descend_speed_m_s, contact_speed_m_s: target descent speed far from / at the surface.
+        slow_height_m: height [m] over which the descent slows down.
+        max_lead_m: largest lead [m] of the z target below the measured tip near the surface.
+        correction_gain: set-point correction per step [-] (0..1].
+        push_force_n: downward force on the rim [N]; insert_force_n: in the hole [N].
+        contact_force_n: measured downward force [N] that signals a landing on the rim.
+        search_amplitude_m: Lissajous amplitude [m] (default: the per-side clearance, ≥ 0.3 mm).
+        inside_stiffness: lateral stiffness in the hole [N/m].
     """
 
     name = "hybrid"
@@ -215,147 +241,215 @@ class HybridPolicy(Policy):
         self,
         geometry: HoleGeometry,
         *,
-        clear_height_m: float = 0.015,
-        hover_height_m: float = 0.003,
-        speed_m_s: float = 0.2,
-        correction_gain: float = 0.6,
-        settled_speed_m_s: float = 0.005,
-        align_tol_m: float = 0.001,
-        align_tol_rad: float = np.radians(0.5),
-        push_force_n: float = 5.0,
-        approach_damping: float = 250.0,
+        clear_height_m: float = 0.012,
+        transfer_speed_m_s: float = 0.3,
+        descend_speed_m_s: float = 0.15,
+        hold_height_m: float = 0.0015,
+        z_friction_offset_m: float = 0.003,
+        settle_speed_m_s: float = 0.01,
+        max_hold_s: float = 0.6,
+        contact_speed_m_s: float = 0.02,
+        max_lead_m: float = 0.008,
+        correction_gain: float = 0.35,
+        correction_speed_m_s: float = 0.02,
+        push_force_n: float = 3.0,
+        push_damping: float = 150.0,
+        contact_force_n: float = 3.5,
         insert_force_n: float = 8.0,
-        insert_damping: float = 100.0,
-        inside_stiffness: float = 300.0,
-        max_align_s: float = 0.6,
+        insert_damping: float = 60.0,
+        inside_stiffness: float = 150.0,
+        search_amplitude_m: float | None = None,
+        search_frequencies_hz: tuple[float, float] = (1.1, 1.7),
     ):
         super().__init__(geometry)
         if not 0.0 < correction_gain <= 1.0:
             raise InvalidInput(f"correction_gain must be in (0, 1], got {correction_gain}")
+        for name, value in (
+            ("transfer_speed_m_s", transfer_speed_m_s),
+            ("contact_speed_m_s", contact_speed_m_s),
+            ("push_force_n", push_force_n),
+            ("insert_force_n", insert_force_n),
+        ):
+            if not value > 0:
+                raise InvalidInput(f"{name} must be > 0, got {value}")
         self.clear_height_m = float(clear_height_m)
-        self.hover_height_m = float(hover_height_m)
-        self.step_m = float(speed_m_s) * 0.1
+        self.transfer_step_m = float(transfer_speed_m_s) * 0.1
+        self.descend_speed_m_s = float(descend_speed_m_s)
+        self.hold_height_m = float(hold_height_m)
+        self.z_friction_offset_m = float(z_friction_offset_m)
+        self.settle_speed_m_s = float(settle_speed_m_s)
+        self.max_hold_s = float(max_hold_s)
+        # aligned: every corner of the peg within ~40 % of the per-side clearance
+        self.align_tol_m = max(0.4 * geometry.gap, 1e-4)
+        self.align_tol_rad = 0.4 * geometry.gap / geometry.peg_half
+        self.contact_speed_m_s = float(contact_speed_m_s)
+        self.max_lead_m = float(max_lead_m)
         self.correction_gain = float(correction_gain)
-        self.settled_speed_m_s = float(settled_speed_m_s)
+        self.correction_speed_m_s = float(correction_speed_m_s)
         self.max_offset_m = 0.008  # friction (joints + surface) at 1000 N/m: < ~7 mm
-        self.max_offset_rad = np.radians(3.0)
-        self.align_tol_m = float(align_tol_m)
-        self.align_tol_rad = float(align_tol_rad)
+        self.max_offset_rad = np.radians(4.0)
         self.push_force_n = float(push_force_n)
+        self.push_damping = float(push_damping)
+        self.contact_force_n = float(contact_force_n)
         self.insert_force_n = float(insert_force_n)
-        self.approach_damping = float(approach_damping)
         self.insert_damping = float(insert_damping)
         self.inside_stiffness = float(inside_stiffness)
-        self.max_align_s = float(max_align_s)
+        amplitude = max(geometry.gap, 3e-4) if search_amplitude_m is None else search_amplitude_m
+        self.search_amplitude_m = float(amplitude)
+        self.search_frequencies_hz = np.asarray(search_frequencies_hz, dtype=float)
         self.phase = HybridPhase.TRANSFER
+        self.phase_start = 0.0
         self.history: list[HybridPhase] = []
 
-    # geometry helpers
-    def _over_hole(self, position: np.ndarray) -> bool:
-        lateral = np.abs(position[:2] - self.geometry.hole_position[:2])
-        return bool(np.all(lateral <= self.geometry.gap + 0.5e-3))
-
+    # ------------------------------------------------------------------ helpers
     def _set_phase(self, phase: HybridPhase, obs: Observation) -> None:
         self.phase = phase
         self.phase_start = obs.t
         self.history.append(phase)
+
+    def _entered(self, obs: Observation) -> bool:
+        """The tip is below the entrance and within the clearance of the axis."""
+        g = self.geometry
+        lateral = np.abs(obs.position[:2] - g.hole_position[:2])
+        return bool(obs.position[2] < g.surface_z - 5e-4 and np.all(lateral <= g.gap + 3e-4))
 
     def reset(self, obs: Observation) -> None:
         g = self.geometry
         self.history = []
         self.target_position = obs.position.copy()
         self.target_rotation = obs.rotation.copy()
-        self.at_hover = False
-        self.at_above = False
-        self.target_above = False
+        self.offset_xy = np.zeros(2)  # lateral set-point correction [m]
+        self.offset_rad = np.zeros(3)  # rotation set-point correction (world axis-angle)
+        # height set-point correction while holding [m]; starts at the typical z friction
+        # offset at 1000 N/m (the tip stops ~4-5 mm above a target approached from above)
+        self.offset_z = -self.z_friction_offset_m
+        self.released = False  # DESCEND: aligned, going down through the entrance
+        self.hold_start = None
+        height = obs.position[2] - g.surface_z
+        lateral = float(np.max(np.abs(obs.position[:2] - g.hole_position[:2])))
         self.transfer_z = max(obs.position[2], g.surface_z + self.clear_height_m)
-        below = obs.position[2] < g.surface_z + 0.003
-        if below and self._over_hole(obs.position):
-            self.target_position[:2] = g.hole_position[:2]
+        if self._entered(obs):
+            self._set_phase(HybridPhase.INSERT, obs)
+        elif lateral < 0.006 and height > 0.0:
             self._set_phase(HybridPhase.DESCEND, obs)
-        elif below:
+        elif height < self.clear_height_m - 0.002:
             self._set_phase(HybridPhase.RISE, obs)
         else:
             self._set_phase(HybridPhase.TRANSFER, obs)
 
+    def _correct(self, obs: Observation) -> None:
+        """Set-point correction toward the hole axis and the goal orientation."""
+        g = self.geometry
+        a = self.correction_gain
+        if np.linalg.norm(obs.velocity[:2]) < self.correction_speed_m_s:
+            self.offset_xy = np.clip(
+                self.offset_xy + a * (g.hole_position[:2] - obs.position[:2]),
+                -self.max_offset_m,
+                self.max_offset_m,
+            )
+        if np.linalg.norm(obs.velocity[3:]) < 0.05:
+            error = pin.log3(g.goal.rotation @ obs.rotation.T)
+            self.offset_rad = _clip_norm(self.offset_rad + a * error, self.max_offset_rad)
+
+    def _aligned_rotation(self) -> np.ndarray:
+        return pin.exp3(self.offset_rad) @ self.geometry.goal.rotation
+
+    # ------------------------------------------------------------------ policy
     def __call__(self, obs: Observation) -> Command:
         g = self.geometry
-        hover = np.r_[g.hole_position[:2], g.surface_z + self.hover_height_m]
-        stiffness = _stiffness(STIFFNESS_MAX[0])
+        height = obs.position[2] - g.surface_z
         if self.phase is HybridPhase.RISE:
-            top = np.r_[self.target_position[:2], g.surface_z + self.clear_height_m]
-            self.target_position = _toward(self.target_position, top, self.step_m)
+            top = np.r_[self.target_position[:2], self.transfer_z + self.z_friction_offset_m]
+            self.target_position = _toward(self.target_position, top, self.transfer_step_m)
             self.target_rotation = g.goal.rotation.copy()
-            if obs.position[2] >= g.surface_z + 0.5 * self.clear_height_m:
+            if height >= 0.6 * self.clear_height_m:
                 self._set_phase(HybridPhase.TRANSFER, obs)
         if self.phase is HybridPhase.TRANSFER:
-            # sideways at the clearance height until over the hole, then down to the hover point
-            above = np.r_[g.hole_position[:2], max(hover[2], self.transfer_z)]
-            if not self.at_above:
-                if not self.target_above:
-                    self.target_position = _toward(self.target_position, above, self.step_m)
-                    self.target_rotation = g.goal.rotation.copy()
-                    self.target_above = bool(np.linalg.norm(self.target_position - above) < 1e-9)
-                else:
-                    self._correct(obs, above, vertical=True)
-                    lateral = np.linalg.norm(obs.position[:2] - above[:2])
-                    self.at_above = bool(lateral < 0.002)
-            elif not self.at_hover:
-                self.target_position = _toward(self.target_position, hover, self.step_m)
-                self.at_hover = bool(np.linalg.norm(self.target_position - hover) < 1e-9)
-            else:  # target at the hover point: remove the friction offset on every axis
-                self._correct(obs, hover, vertical=True)
-            settled = np.linalg.norm(obs.velocity[:3]) < 2 * self.settled_speed_m_s
-            if self.at_hover and (np.linalg.norm(obs.position - hover) < 0.002 or settled):
-                self._set_phase(HybridPhase.ALIGN, obs)
-        if self.phase is HybridPhase.ALIGN:
-            self._correct(obs, hover, vertical=False)
-            lateral = np.abs(obs.position[:2] - hover[:2])
-            rotation_error = np.linalg.norm(pin.log3(g.goal.rotation @ obs.rotation.T))
-            slow = np.linalg.norm(obs.velocity[:3]) < 2 * self.settled_speed_m_s
-            aligned = np.all(lateral < self.align_tol_m) and rotation_error < self.align_tol_rad
-            if (aligned and slow) or obs.t - self.phase_start > self.max_align_s:
+            above = np.r_[g.hole_position[:2], self.transfer_z]
+            self.target_position = _toward(self.target_position, above, self.transfer_step_m)
+            self.target_rotation = g.goal.rotation.copy()
+            arrived = np.linalg.norm(self.target_position - above) < 1e-9
+            if arrived and np.linalg.norm(obs.position[:2] - above[:2]) < 0.01:
                 self._set_phase(HybridPhase.DESCEND, obs)
         if self.phase is HybridPhase.DESCEND:
-            depth = g.surface_z - obs.position[2]
-            push, damping = self.push_force_n, self.approach_damping
-            lateral = np.abs(obs.position[:2] - g.hole_position[:2])
-            entering = depth > 0.0005 and bool(np.all(lateral <= g.gap + 0.0002))
-            if not entering:  # above or on the rim: align while pressing
-                self._correct(obs, hover, vertical=False)
-            else:  # entering or inside: compliant sideways, the walls guide the peg
-                stiffness[:2] = self.inside_stiffness
-                self.target_position[:2] = g.hole_position[:2]
-                self.target_rotation = g.goal.rotation.copy()
-                push, damping = self.insert_force_n, self.insert_damping
-            self.target_position[2] = g.goal.translation[2]
-            force_axes = np.array([0, 0, 1, 0, 0, 0], dtype=bool)
-            force_target = np.array([0.0, 0.0, -push, 0.0, 0.0, 0.0])
-            target = pin.SE3(self.target_rotation, self.target_position.copy())
-            return Command(
-                target, stiffness, np.zeros(6), force_axes, force_target, np.full(6, damping)
-            )
-        target = pin.SE3(self.target_rotation, self.target_position.copy())
-        return Command(target, stiffness)
+            if self._entered(obs):
+                self._set_phase(HybridPhase.INSERT, obs)
+            elif -obs.force[2] > self.contact_force_n and height < 0.002:
+                self._set_phase(HybridPhase.SEARCH, obs)
+            else:
+                return self._descend(obs, height)
+        if self.phase is HybridPhase.SEARCH:
+            if self._entered(obs):
+                self._set_phase(HybridPhase.INSERT, obs)
+            else:
+                return self._search(obs)
+        if self.phase is HybridPhase.INSERT:
+            return self._insert(obs)
+        return Command(pin.SE3(self.target_rotation, self.target_position.copy()), _stiffness(1e3))
 
-    def _correct(self, obs: Observation, point: np.ndarray, *, vertical: bool) -> None:
-        """Set-point correction: move the target by ``gain × (desired − measured)``."""
-        if np.linalg.norm(obs.velocity[:3]) > self.settled_speed_m_s:
-            return  # the arm is still moving: correcting now would wind the set point up
-        a = self.correction_gain
-        axes = slice(0, 3 if vertical else 2)
-        self.target_position[axes] += a * (point[axes] - obs.position[axes])
-        offset = self.target_position[:2] - point[:2]
-        self.target_position[:2] = point[:2] + np.clip(
-            offset, -self.max_offset_m, self.max_offset_m
+    def _descend(self, obs: Observation, height: float) -> Command:
+        g = self.geometry
+        self._correct(obs)
+        if not self.released:
+            # hold ``hold_height_m`` above the surface (set point corrected in z too) until
+            # aligned within the clearance, then go down through the entrance
+            hold_z = g.surface_z + self.hold_height_m
+            close = abs(obs.position[2] - hold_z) < 0.005
+            if close and abs(obs.velocity[2]) < self.settle_speed_m_s:
+                self.offset_z = float(
+                    np.clip(
+                        self.offset_z + self.correction_gain * (hold_z - obs.position[2]),
+                        -self.max_offset_m,
+                        0.002,
+                    )
+                )
+            # the target comes down at ``descend_speed_m_s`` (no jump: less lateral swing)
+            z = max(hold_z + self.offset_z, self.target_position[2] - 0.1 * self.descend_speed_m_s)
+            lateral = np.max(np.abs(obs.position[:2] - g.hole_position[:2]))
+            tilt = np.linalg.norm(pin.log3(g.goal.rotation @ obs.rotation.T))
+            near = abs(obs.position[2] - hold_z) < 0.0015
+            if near and self.hold_start is None:
+                self.hold_start = obs.t
+            aligned = lateral < self.align_tol_m and tilt < self.align_tol_rad
+            waited = self.hold_start is not None and obs.t - self.hold_start > self.max_hold_s
+            if near and (aligned or waited):
+                self.released = True
+                z = obs.position[2] - self.contact_speed_m_s * 0.1
+        else:  # the target leads the tip by at most max_lead_m: a landing pushes <= K lead
+            z = max(
+                self.target_position[2] - self.contact_speed_m_s * 0.1,
+                obs.position[2] - self.max_lead_m,
+            )
+        self.target_position = np.r_[g.hole_position[:2] + self.offset_xy, z]
+        self.target_rotation = self._aligned_rotation()
+        target = pin.SE3(self.target_rotation, self.target_position.copy())
+        return Command(target, _stiffness(STIFFNESS_MAX[0]))
+
+    def _force_command(self, stiffness: np.ndarray, push: float, damping: float) -> Command:
+        self.target_position[2] = self.geometry.goal.translation[2]
+        target = pin.SE3(self.target_rotation, self.target_position.copy())
+        axes = np.array([0, 0, 1, 0, 0, 0], dtype=bool)
+        force = np.array([0.0, 0.0, -push, 0.0, 0.0, 0.0])
+        return Command(target, stiffness, np.zeros(6), axes, force, np.full(6, damping))
+
+    def _search(self, obs: Observation) -> Command:
+        g = self.geometry
+        self._correct(obs)
+        phase = 2.0 * np.pi * self.search_frequencies_hz * (obs.t - self.phase_start)
+        wiggle = self.search_amplitude_m * np.sin(phase + np.array([0.0, 0.5 * np.pi]))
+        self.target_position[:2] = g.hole_position[:2] + self.offset_xy + wiggle
+        self.target_rotation = self._aligned_rotation()
+        return self._force_command(
+            _stiffness(STIFFNESS_MAX[0]), self.push_force_n, self.push_damping
         )
-        rotation_error = pin.log3(self.geometry.goal.rotation @ obs.rotation.T)
-        rotation = pin.exp3(a * rotation_error) @ self.target_rotation
-        offset_rad = pin.log3(rotation @ self.geometry.goal.rotation.T)
-        angle = np.linalg.norm(offset_rad)
-        if angle > self.max_offset_rad:
-            offset_rad *= self.max_offset_rad / angle
-        self.target_rotation = pin.exp3(offset_rad) @ self.geometry.goal.rotation
+
+    def _insert(self, obs: Observation) -> Command:
+        g = self.geometry
+        self.target_position[:2] = g.hole_position[:2]
+        self._correct(obs)
+        self.target_rotation = self._aligned_rotation()
+        stiffness = _stiffness(self.inside_stiffness)
+        return self._force_command(stiffness, self.insert_force_n, self.insert_damping)
 
 
 class ResetPolicy(Policy):
