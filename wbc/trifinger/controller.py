@@ -87,10 +87,10 @@ class Gains:
     rotation_kd: float = 40.0  #: [1/s]
     min_normal_force_N: float = 0.3
     max_normal_force_N: float = 6.0
-    squeeze_force_N: float = 1.0
+    squeeze_force_N: float = 1.5
     friction_mu: float = 0.75  #: friction coefficient of the cones in the QP (the plant has 0.8)
     touch_threshold_N: float = 0.1  #: fingertip sensor level that means contact
-    wrench_weight: float = 100.0
+    wrench_weight: float = 1000.0
     squeeze_weight: float = 1.0
     tip_weight: float = 1.0
     coupling_weight: float = 1e4  #: grasp coupling rows [m/s²]

@@ -98,6 +98,7 @@ def plan_grasp(
     tip_radius: float = 0.01,
     n_fingers: int | None = None,
     low_contact: float = 0.0,
+    keep_goal_face_free: bool = False,
 ) -> GraspPlan:
     """Choose the faces and fingers of a grasp.
 
@@ -111,6 +112,10 @@ def plan_grasp(
         tip_radius: fingertip radius [m].
         n_fingers: 3 (cube grasp) or 2 (two long faces); default 3 for a cube, 2 for an
             object with one axis more than 1.5 times longer than the others.
+        keep_goal_face_free: leave the face towards the goal free (for pushing the object
+            along the table, as in the original method). False (the lifting grasp): all four
+            choices of the free face are tried, and the fingers are matched to the faces by
+            their directions at the start and at the goal (reach at both ends).
         low_contact: how far below the face centre the contact points are, as a fraction
             of the face's half height (the tip stays clear of the table).
 
@@ -132,6 +137,11 @@ def plan_grasp(
         np.linalg.norm(normals_w[:, :2], axis=1, keepdims=True), 1e-9
     )
     directions = _finger_directions(position)
+    if goal_position is not None and not keep_goal_face_free:
+        # the fingers must reach the faces at the start and at the goal: match them to the
+        # mean of the two directions
+        directions = directions + _finger_directions(np.asarray(goal_position, dtype=float))
+        directions /= np.linalg.norm(directions, axis=1, keepdims=True)
     axis_of = np.abs(normals).argmax(axis=1)
 
     candidates: list[list[int]] = []
@@ -152,7 +162,7 @@ def plan_grasp(
         candidates = [through + [o] for o in others] if len(through) == 2 else []
     if not candidates:
         free_options = vertical
-        if goal_position is not None:
+        if goal_position is not None and keep_goal_face_free:
             to_goal = np.asarray(goal_position, dtype=float)[:2] - position[:2]
             if np.linalg.norm(to_goal) > _MOVE_THRESHOLD_M:
                 to_goal /= np.linalg.norm(to_goal)

@@ -89,7 +89,7 @@ class PoseReference:
         self.axis_angle = pin.log3(self.r0.T @ self.r1)  # in the start's axes
         self.t0 = float(t0)
         lengths = np.linalg.norm(np.diff(self.points, axis=0), axis=1)
-        self.segment_s = np.maximum(0.25, 1.875 * lengths / speed)
+        self.segment_s = np.maximum(0.5, 1.875 * lengths / speed)
         angle = float(np.linalg.norm(self.axis_angle))
         self.rotation_s = max(0.25, 1.875 * angle / rotation_speed)
         self.duration = max(float(self.segment_s.sum()), self.rotation_s, 0.25)
