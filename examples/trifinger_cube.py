@@ -78,7 +78,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--episodes", type=int, default=1)
     parser.add_argument("--grasp", default="qp", choices=[m.value for m in GraspMode])
     parser.add_argument("--seed", type=int, default=0, help="first task index (fixed goals)")
-    parser.add_argument("--episode-seconds", type=float, default=15.0)
+    parser.add_argument(
+        "--episode-seconds", type=float, default=10.0, help="simulated length [s] (benchmark: 15)"
+    )
     parser.add_argument("--full-episodes", action="store_true", help="no early stop")
     cam = parser.add_mutually_exclusive_group()
     cam.add_argument("--camera-noise", action="store_true", help="10 Hz, 90 ms, 2 mm, 2 deg")

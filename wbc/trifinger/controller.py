@@ -159,6 +159,11 @@ class GraspCouplingTask(Task):
         self.center = np.zeros(3)
         self.rotation = np.eye(3)
         self.omega = np.zeros(3)
+        self._inertia_inv = np.linalg.inv(self.inertia)
+        self._Winv = np.zeros((6, 6))
+        self._Winv[:3, :3] = np.eye(3) / self.mass
+        self._bias = np.zeros(6)
+        self._bias[2] = -GRAVITY_MPS2
 
     def set_object_state(self, center, rotation, angular_velocity) -> None:
         """Object centre (3,) [m], rotation (3, 3) and angular velocity (3,) [rad/s] (world)."""
@@ -181,18 +186,17 @@ class GraspCouplingTask(Task):
         points = np.array([c.position(state) for c in self.contacts])
         G = grasp_matrix(points, self.center)
         R, w = self.rotation, self.omega
-        inertia_w = R @ self.inertia @ R.T
-        inv_w = R @ np.linalg.inv(self.inertia) @ R.T
-        Winv = np.zeros((6, 6))
-        Winv[:3, :3] = np.eye(3) / self.mass
+        inv_w = R @ self._inertia_inv @ R.T
+        Winv = self._Winv
         Winv[3:, 3:] = inv_w
-        A[:] = 0.0
+        A[:, nv:] = 0.0
         A[:, :nv] = ctx.contact_jacobian[self._rows]
         A[:, self._cols] = G.T @ Winv @ G
-        bias = np.r_[0.0, 0.0, -GRAVITY_MPS2, -inv_w @ np.cross(w, inertia_w @ w)]
+        self._bias[3:] = -inv_w @ cross(w, R @ (self.inertia @ (R.T @ w)))
         r = points - self.center
-        centripetal = np.cross(w, np.cross(w, r))
-        b[:] = G.T @ bias + centripetal.reshape(-1) - ctx.contact_drift[self._rows]
+        # ω × (ω × r) = ω (ω·r) − r |ω|²
+        centripetal = np.outer(r @ w, w) - r * (w @ w)
+        b[:] = G.T @ self._bias + centripetal.reshape(-1) - ctx.contact_drift[self._rows]
 
 
 class TriFingerController:
