@@ -14,6 +14,12 @@ from wbc.trifinger.episode import EpisodeConfig, run_episode
 from wbc.trifinger.grasp import plan_grasp
 from wbc.trifinger.primitives import decompose_rotation
 
+#: measured medians (seed goal 2 of level 3): QP 5e-7 N, 2e-8 N·m; MuJoCo vs QP 1.5 mN, 6e-5 N·m
+QP_FORCE_TOL_N = 1e-4
+QP_MOMENT_TOL_NM = 1e-5
+MJ_FORCE_TOL_N = 5e-3
+MJ_MOMENT_TOL_NM = 3e-4
+
 
 def test_goal_sampling_per_level():
     rng = np.random.default_rng(1)
@@ -84,15 +90,37 @@ def test_rotation_decomposition_steps_are_at_most_90_degrees():
         assert len(prims) <= 6
 
 
+def _tip_wrench_on_object(plant, center):
+    """The wrench (6,) [N; N·m] that MuJoCo's fingertip contacts apply on the object."""
+    import mujoco
+
+    m, d = plant.model, plant.data
+    body = m.body(plant.scene.objects["object"]).id
+    w, f6 = np.zeros(6), np.zeros(6)
+    for k in range(d.ncon):
+        c = d.contact[k]
+        b1, b2 = m.geom_bodyid[c.geom1], m.geom_bodyid[c.geom2]
+        other = c.geom2 if b1 == body else c.geom1
+        if body not in (b1, b2) or not m.geom(other).name.startswith("fingertip"):
+            continue
+        mujoco.mj_contactForce(m, d, k, f6)
+        f = c.frame.reshape(3, 3).T @ f6[:3]  # on geom2, world axes
+        f = -f if b1 == body else f
+        w[:3] += f
+        w[3:] += np.cross(c.pos - center, f)
+    return w
+
+
 @pytest.fixture(scope="module")
 def l3_episode():
-    """One short (5 s) level-3 episode with the QP grasp (ideal camera), recorded."""
-    task = goal_set(3, 1)[0]
+    """One level-3 episode with the QP grasp (ideal camera), stopped once the goal is held."""
+    task = goal_set(3, 3)[2]
     forces = []
 
     def on_tick(t, plant, system):
         res = system.result
-        if system.state == "goal" and res.forces and int(round(t * 1000)) % 20 == 0:
+        in_air = plant.object_pose("object")[0][2] > 0.04
+        if system.state == "goal" and res.forces and in_air and int(round(t * 1000)) % 20 == 0:
             est = system.estimator.estimate
             forces.append(
                 (
@@ -103,27 +131,36 @@ def l3_episode():
                     {k: v.copy() for k, v in res.forces.items()},
                     system.ctrl.wrench_command.copy(),
                     system.ctrl.realised_wrench(res, est.position),
+                    _tip_wrench_on_object(plant, plant.object_pose("object")[0]),
                 )
             )
 
-    config = EpisodeConfig(seconds=5.0, stop_when_held=False)
+    config = EpisodeConfig(seconds=8.0)
     return task, run_episode(task, config, on_tick=on_tick), forces
 
 
-def test_episode_grasps_and_moves_the_cube_towards_the_goal(l3_episode):
+def test_level3_episode_reaches_the_goal_cost(l3_episode):
     task, result, _ = l3_episode
     order = [h.dst for h in result.history]
-    assert order[:5] == ["reset", "align", "lower", "into", "goal"], order
+    assert order == ["reset", "align", "lower", "into", "goal"], order
     assert result.fallbacks == 0
-    # measured 0.25 at the start and 0.024-0.034 after 5-8 s; NOT the benchmark goal (0.002)
     assert result.costs[0] > 0.2
-    assert result.cost < 0.05, result.cost
+    # stopped early: held at or below the level-3 target 0.002 for 0.5 s (measured ~5 s sim)
+    assert result.duration < 7.0
+    assert result.cost < 0.002 and result.success, result.cost
+
+
+@pytest.mark.parametrize(("level", "index", "bound"), [(1, 1, 0.005), (2, 0, 0.001)])
+def test_level_episode_reaches_the_goal_cost(level, index, bound):
+    result = run_episode(goal_set(level, index + 1)[index], EpisodeConfig(seconds=8.0))
+    assert result.fallbacks == 0
+    assert result.cost < bound and result.success, result.cost
 
 
 def test_contact_forces_stay_in_the_friction_cones(l3_episode):
     _, result, samples = l3_episode
-    assert samples
-    for contacts, forces, _, _ in samples:
+    assert len(samples) > 50
+    for contacts, forces, *_ in samples:
         for name, normal, mu, fmin in contacts:
             f = forces[name]
             fn = f @ normal
@@ -134,16 +171,19 @@ def test_contact_forces_stay_in_the_friction_cones(l3_episode):
     assert used.size and used.max() <= 1.0 + 1e-6
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="known: the commanded moments are not realised (torque limits bind, tip tasks "
-    "saturate; median wrench error ~0.1 N/N·m); see the issue note",
-)
 def test_realised_wrench_matches_the_command(l3_episode):
     _, _, samples = l3_episode
-    errors = np.array([np.abs(realised - cmd).max() for _, _, cmd, realised in samples])
-    # the grasp is feasible at almost every tick: the QP realises the wrench to 1 mN / 1 mN·m
-    assert np.mean(errors < 1e-3) > 0.9, np.percentile(errors, [50, 90, 99])
+    cmd = np.array([s[2] for s in samples])
+    qp = np.array([s[3] for s in samples])
+    plant = np.array([s[4] for s in samples])
+    # the QP realises the commanded wrench (force rows [N], moment rows [N·m])
+    qp_err = np.abs(qp - cmd)
+    assert np.median(qp_err[:, :3]) < QP_FORCE_TOL_N, np.percentile(qp_err[:, :3], [50, 90])
+    assert np.median(qp_err[:, 3:]) < QP_MOMENT_TOL_NM, np.percentile(qp_err[:, 3:], [50, 90])
+    # and MuJoCo's fingertip contacts put that wrench on the cube (the coupling task)
+    mj_err = np.abs(plant - qp)
+    assert np.median(mj_err[:, :3]) < MJ_FORCE_TOL_N, np.percentile(mj_err[:, :3], [50, 90])
+    assert np.median(mj_err[:, 3:]) < MJ_MOMENT_TOL_NM, np.percentile(mj_err[:, 3:], [50, 90])
 
 
 def test_superposition_baseline_runs():

@@ -36,6 +36,7 @@ _CLEARANCE_M = 0.025  # pre-grasp distance of the tip surface from the face [m]
 _ABOVE_M = 0.03  # height of the align points above the object's top [m]
 _PRESS_M = 0.02  # how far inside the face the Into targets go at most [m]
 _PRESS_SPEED_MPS = 0.02  # speed of the Into targets into the faces [m/s]
+_LOST_M = 0.03  # camera object this far from the fingertips' centre: lost [m]
 _LIFT_M = 0.015  # the object travels this much above the higher of start and goal [m]
 
 
@@ -135,6 +136,7 @@ class TriFingerSystem:
             self.tips[k] = d.oMf[f].translation
             self.tip_velocities[k] = pin.getFrameVelocity(m, d, f, lwa).linear
         self.touch = np.array([sensors[f"fingertip{i}_touch"][0] for i in range(3)])
+        self._camera_position = camera[0]
         self.estimator.update(t, camera, self.tips, self.tip_velocities)
         self.fsm.step(t, self)
         self.result = self.ctrl.solve(q, v, t)
@@ -287,7 +289,10 @@ class TriFingerSystem:
             r = list(self.plan.resting)
             self.ctrl.set_free_targets(self.home_tips, fingers=r)
         f = list(self.plan.fingers)
-        if np.any(self.touch[f] > self.gains.touch_threshold_N * 0.5):
+        # held: a fingertip sensor feels it and the camera sees it between the fingertips
+        # (fingertips that close on nothing touch each other)
+        seen = np.linalg.norm(self._camera_position - self.tips[f].mean(axis=0)) < _LOST_M
+        if seen and np.any(self.touch[f] > self.gains.touch_threshold_N * 0.5):
             self._last_touch_t = self.t
         if self.t - self._last_touch_t > self.drop_time_s:
             self.events.append(f"{self.t:.3f} s: object dropped")
