@@ -6,6 +6,12 @@ Headless. Prints result tables; ``--json FILE`` writes every table; ``--plot DIR
     python examples/panda_insertion.py --experiment accuracy --episodes 10
     python examples/panda_insertion.py --clearance 1 --policy hybrid --scenario below --episodes 5
     python examples/panda_insertion.py --experiment plot --plot out/
+    python examples/panda_insertion.py --policy hybrid --policy pid --episodes 100 --json t.json
+    MUJOCO_GL=egl python examples/panda_insertion.py --policy hybrid --clearance 0.5 \
+        --scenario below --episodes 1 --video out.mp4
+
+``--video FILE`` films the first episode of the first selected cell (``wbc.render``; MP4 with
+imageio-ffmpeg, else PNG frames).
 
 The plant has joint friction and damping unknown to the controller and a wrist force reading
 with 1 N (σ) Gaussian noise; see :mod:`wbc.insertion.system`.
@@ -126,10 +132,21 @@ def accuracy(episodes: int, seed: int) -> list[dict]:
 
 # ---------------------------------------------------------------------- insertion
 def insertion(
-    clearances, policies, scenarios, episodes: int, seed: int, time_limit_s: float
+    clearances,
+    policies,
+    scenarios,
+    episodes: int,
+    seed: int,
+    time_limit_s: float,
+    video: Path | None = None,
 ) -> list[dict]:
-    """Every (clearance, policy, scenario) cell: success rate, times, peak forces."""
+    """Every (clearance, policy, scenario) cell: success rate, times, peak forces.
+
+    Each cell's starts come from its own seeded generator, so a cell run alone (``--policy
+    --clearance --scenario``) gives the same episodes as in the full table.
+    """
     rows = []
+    recorder = None
     bar = _progress(len(clearances) * len(policies) * len(scenarios) * episodes, "insertion")
     for clearance in clearances:
         system = InsertionSystem(clearance, seed=seed)
@@ -141,7 +158,19 @@ def insertion(
                 for _ in range(episodes):
                     start = sample_start(scenario, geometry, rng)
                     policy = make_policy(policy_name, geometry)
-                    results.append(run_episode(system, policy, start, time_limit_s=time_limit_s))
+                    on_tick = None
+                    if video is not None and recorder is None and not rows and not results:
+                        from wbc.render import VideoRecorder
+
+                        recorder = VideoRecorder(system.plant, video, fps=30.0)
+                        on_tick = recorder.capture
+                    results.append(
+                        run_episode(
+                            system, policy, start, time_limit_s=time_limit_s, on_tick=on_tick
+                        )
+                    )
+                    if on_tick is not None:
+                        print(f"\nwrote {recorder.close()}", file=sys.stderr)
                     bar.update()
                 ok = [r for r in results if r.success]
                 rows.append(
@@ -155,13 +184,17 @@ def insertion(
                         "peak_force_n": [r.peak_force_n for r in results],
                         "peak_force_10ms_n": [r.peak_force_10ms_n for r in results],
                         "final_depth_mm": [r.final_depth_mm for r in results],
+                        "final_lateral_mm": [r.final_lateral_mm for r in results],
                     }
                 )
     bar.close()
-    print(f"\nInsertion ({episodes} episodes per cell, time limit {time_limit_s} s)")
+    print(
+        f"\nInsertion ({episodes} episodes per cell, time limit {time_limit_s} s; peak contact"
+        " force: largest over the cell's episodes, raw 1 kHz and 10 ms-averaged)"
+    )
     print(
         f"{'clear.':>6} {'policy':<7} {'scenario':<19} {'success':>7} {'time [s]':>13} "
-        f"{'median':>6} {'peak F [N]':>10} {'peak F 10ms':>11}"
+        f"{'median':>6} {'F 1kHz [N]':>10} {'F 10ms [N]':>11}"
     )
     for r in rows:
         times = r["completion_times_s"]
@@ -244,6 +277,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--time-limit", type=float, default=6.0, help="episode limit [s]")
     parser.add_argument("--json", type=Path, help="write every table to this JSON file")
     parser.add_argument("--plot", type=Path, help="directory for the PNG plots")
+    parser.add_argument(
+        "--video", type=Path, help="film the first insertion episode to this .mp4 file"
+    )
     args = parser.parse_args(argv)
     if args.episodes < 1:
         parser.error(f"--episodes must be >= 1, got {args.episodes}")
@@ -258,6 +294,7 @@ def main(argv: list[str] | None = None) -> int:
             args.episodes,
             args.seed,
             args.time_limit,
+            args.video,
         )
     if args.experiment in ("plot", "all") or (args.plot and args.experiment != "accuracy"):
         traces = sawtooth(args.plot, args.seed, args.time_limit)

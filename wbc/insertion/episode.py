@@ -15,6 +15,7 @@ yaw of up to ±2°):
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -109,12 +110,14 @@ def run_episode(
     goal_radius_m: float = 0.005,
     trace: bool = False,
     trace_ticks: bool = False,
+    on_tick: Callable[[], object] | None = None,
 ) -> EpisodeResult:
     """Run ``policy`` from ``start`` (teleported there at rest) until success or time limit.
 
     Success is checked every tick on the true plant state (:meth:`InsertionSystem.is_inserted`).
     With ``trace_ticks`` the trace holds 1 kHz samples (``tick_t``, ``tick_force_z``,
-    ``tick_stiffness_z``) too.
+    ``tick_stiffness_z``) too. ``on_tick()`` is called after every tick (e.g. a video
+    recorder's ``capture``).
     """
     obs = system.reset_to_tip(*start) if start is not None else system.reset()
     policy.reset(obs)
@@ -133,6 +136,8 @@ def run_episode(
             log["phase"].append(getattr(getattr(policy, "phase", None), "value", ""))
         for _ in range(system.ticks_per_step):
             system.tick()
+            if on_tick is not None:
+                on_tick()
             if trace_ticks:
                 log["tick_t"].append(system.time)
                 log["tick_force_z"].append(float(system.force_measured[2]))
