@@ -193,3 +193,34 @@ def test_superposition_baseline_runs():
     )
     assert [h.dst for h in result.history][:5] == ["reset", "align", "lower", "into", "goal"]
     assert result.fallbacks == 0
+
+
+def test_drop_and_recover():
+    """The cube is taken out of the grasp 1 s into Goal: the FSM goes back to Reset, grasps it
+    again and finishes (measured: dropped at 3.3 s, cost 0.0015 at 8.5 s)."""
+    done = []
+
+    def knock(t, plant, system):
+        if system.state == "goal" and system.fsm.time_in_state(t) > 1.0 and not done:
+            done.append(t)
+            plant.set_object_pose(
+                "object", np.array([-0.05, 0.05, 0.0325]), np.array([1.0, 0, 0, 0])
+            )
+
+    result = run_episode(goal_set(3, 3)[2], EpisodeConfig(seconds=12.0), on_tick=knock)
+    order = [h.dst for h in result.history]
+    assert done and any("dropped" in e for e in result.events)
+    assert order.count("reset") == 2 and order[-1] == "goal", order
+    assert result.cost < 0.002 and result.success, result.cost
+
+
+@pytest.mark.slow
+def test_cuboid_episode():
+    """Two fingers on the long faces (measured: cost 0.0011 at 9.5 s, after one re-grasp)."""
+    from wbc.trifinger.episode import make_scene
+
+    half = 0.5 * np.array(make_scene("cuboid").params["cuboid_size_m"])
+    task = goal_set(3, 3, half_sizes_m=half)[2]
+    result = run_episode(task, EpisodeConfig(object="cuboid", seconds=12.0))
+    assert result.fallbacks == 0
+    assert result.cost < 0.003 and result.success, result.cost
