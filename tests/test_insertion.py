@@ -12,8 +12,10 @@ import pytest
 
 from wbc.errors import InvalidInput
 from wbc.insertion import (
+    SCENARIOS,
     Command,
     HoleGeometry,
+    HybridPhase,
     InsertionSystem,
     home_pose,
     make_policy,
@@ -71,6 +73,21 @@ def test_hybrid_inserts_at_1mm_from_a_straight_start(system, geometry):
     assert result.final_depth_mm >= 29.9
     assert result.time_s < 3.0
     assert result.peak_force_10ms_n < 20.0
+
+
+def test_hybrid_inserts_at_1mm_from_below_the_surface(system, geometry):
+    """Below the base's surface beside it: rise first, then across, then down (measured:
+    success in ~4.3 s, 10 ms-averaged peak ~26 N from a landing on the rim before the search)."""
+    rng = np.random.default_rng([0, 10, SCENARIOS.index("below")])  # the table's first start
+    start = sample_start("below", geometry, rng)
+    assert start[0][2] < geometry.surface_z
+    policy = make_policy("hybrid", geometry)
+    system.seed_noise(0)  # independent of the tests before
+    result = run_episode(system, policy, start, time_limit_s=5.0)
+    assert result.success, result
+    assert policy.history[:2] == [HybridPhase.RISE, HybridPhase.TRANSFER]
+    assert HybridPhase.INSERT in policy.history
+    assert result.peak_force_10ms_n < 30.0
 
 
 @pytest.mark.parametrize("policy", ["pd", "pid"])
