@@ -12,11 +12,13 @@ pointing down.
   linearly as the distance to the goal on that axis shrinks, up to ``k_max``; if the force on
   that axis exceeds ``f_lim`` the axis's stiffness (and with it its critical damping) drops to
   zero; it rises again by at most ``dk`` per step (the classic sawtooth).
-* :class:`HybridPolicy`: rise above the surface if needed, move over the hole, align laterally
-  and in rotation by correcting the set point with the measured pose (10 Hz, removes the
-  friction offset the impedance leaves), then descend with the hole axis **force controlled**
-  (a small downward force) and the lateral axes impedance controlled; landing on the rim
-  sends it back to aligning.
+* :class:`HybridPolicy`: rise above the surface if needed, move across, descend the hole
+  axis to a hold point just above the entrance while the lateral, height and rotation set
+  points are corrected from the measured pose (10 Hz; removes the joint-friction offset the
+  impedance leaves: a policy-level integral, outside the controller's K_I limit), go down
+  once aligned within the clearance; on a rim landing the hole axis is **force controlled**
+  (a small downward force) while the lateral axes keep aligning with a small Lissajous
+  search; in the hole, force down and compliant sideways.
 * :class:`ResetPolicy`: rise straight up (along the hole axis, compliant sideways) to a
   minimum height, then a straight line to the home pose.
 """
