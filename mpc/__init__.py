@@ -1,3 +1,6 @@
 """Model-based controllers behind the wbc controller protocol (installed as ``wbc.mpc``)."""
 
-__all__: list[str] = []
+from .lqr import LqrController
+from .zmp_preview import ZmpPreviewController
+
+__all__ = ["LqrController", "ZmpPreviewController"]
