@@ -150,6 +150,7 @@ def test_level3_episode_reaches_the_goal_cost(l3_episode):
     assert result.cost < 0.002 and result.success, result.cost
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("level", "index", "bound"), [(1, 1, 0.005), (2, 0, 0.001)])
 def test_level_episode_reaches_the_goal_cost(level, index, bound):
     result = run_episode(goal_set(level, index + 1)[index], EpisodeConfig(seconds=8.0))
