@@ -196,6 +196,14 @@ def test_superposition_baseline_runs():
     assert result.fallbacks == 0
 
 
+@pytest.mark.slow
+def test_superposition_baseline_reaches_a_level1_goal():
+    """The baseline is worse than the QP grasp but finishes (measured: cost 0.0037, 3.9 s)."""
+    task = goal_set(1, 1)[0]
+    result = run_episode(task, EpisodeConfig(mode=GraspMode.SUPERPOSITION, seconds=8.0))
+    assert result.success and result.cost < 0.01
+
+
 def test_drop_and_recover():
     """The cube is taken out of the grasp 1 s into Goal: the FSM goes back to Reset, grasps it
     again and finishes (measured: dropped at 3.3 s, cost 0.0015 at 8.5 s)."""

@@ -17,10 +17,11 @@ limits, and one position task per fingertip (``FrameTask.position``). In contact
   grasp shape: their references move with the object (``a_tip = a* + α* × r`` plus a PD on
   the tip's place on the object).
 * **superposition baseline** (:attr:`GraspMode.SUPERPOSITION`): the original approach as fixed
-  task references: each fingertip task is a PID on the object position error (the same error
-  for every tip) and a :class:`~wbc.tasks.ContactForceTask` fixes each contact force to a
-  constant inward push ``sp_inward_force_N`` along the face normal. No object model, no
-  gravity compensation of the object, no moments.
+  task references: each fingertip task tracks the tip's place on the object at the object's
+  reference pose (PD ``sp_kp``, ``sp_kd``, plus the integral of the object position error,
+  ``sp_ki``: a fingertip position PID) and a :class:`~wbc.tasks.ContactForceTask` fixes each
+  contact force to a constant inward push ``sp_inward_force_N`` along the face normal. No
+  object model, no gravity compensation of the object, no moments.
 
 All tasks are on one priority level (weighted), so a tick is one QP.
 """
@@ -318,7 +319,10 @@ class TriFingerController:
             self.wbc.add_task(task, level=1)
         self.object_pid.reset()
         self.sp_integral.reset()
-        self._set_tip_gains(g.hold_kp, g.hold_kd)
+        if self.mode is GraspMode.QP:
+            self._set_tip_gains(g.hold_kp, g.hold_kd)
+        else:
+            self._set_tip_gains(g.sp_kp, g.sp_kd)
 
     def couple(self) -> None:
         """The object is held (QP mode): add the :class:`GraspCouplingTask`; the fingertip
@@ -407,11 +411,15 @@ class TriFingerController:
             g = self.gains
             e_p = reference.position - estimate.position
             integral = self.sp_integral.update(t, e_p)
-            a_ff = g.sp_kp * e_p + g.sp_ki * integral
+            # each tip tracks its place on the object at the object's reference pose (PD of
+            # the tip task, gains sp_kp / sp_kd) with the integral of the object error as a
+            # feed-forward acceleration: the fingertip position PID of the original approach
+            r_ref = tips_world - estimate.position
+            a_ff = reference.acceleration + g.sp_ki * integral
             for k, i in enumerate(self.fingers):
-                # the tip holds its place on the object, damped; the PID on the object error
-                # (the same for every tip) moves it
-                _set_tip_target(self.tip_tasks[i], tips_world[k], None, a_ff)
+                _set_tip_target(
+                    self.tip_tasks[i], reference.position + r_ref[k], reference.velocity, a_ff
+                )
             for task, n in zip(self._force_tasks, normals_world, strict=True):
                 task.set_target(g.sp_inward_force_N * n)
             self.wrench_command = np.zeros(6)
