@@ -143,3 +143,29 @@ def test_constructor_validation():
         WholeBodyController(panda(), dt=0.0)
     with pytest.raises(InvalidInput, match="regularization must be > 0"):
         WholeBodyController(panda(), regularization=-1.0)
+
+
+def test_backup_solver_takes_over_when_the_main_one_fails(monkeypatch):
+    import wbc.controller as controller_module
+    from wbc.solvers import QpSolution, make_solver
+
+    class Failing:
+        name = "failing"
+
+        def solve(self, *args):
+            return QpSolution(False, None, "PROXQP_MAX_ITER_REACHED", 1e-3)
+
+    def fake_make(name="proxsuite", **options):
+        return Failing() if name == "proxsuite" else make_solver(name, **options)
+
+    monkeypatch.setattr(controller_module, "make_solver", fake_make)
+    ctrl = _ctrl()
+    res = ctrl.solve(panda_q(), np.zeros(7))
+    assert res.found and not res.fallback
+    assert res.levels[0].status == "PROXQP_MAX_ITER_REACHED; backup daqp: solved"
+    reference = _ctrl(backup_solver=None)  # built after the patch: no backup, so it falls back
+    res2 = reference.solve(panda_q(), np.zeros(7))
+    assert not res2.found and res2.fallback
+    monkeypatch.undo()
+    exact = _ctrl().solve(panda_q(), np.zeros(7))
+    np.testing.assert_allclose(res.tau, exact.tau, atol=1e-5)

@@ -87,6 +87,9 @@ class WholeBodyController:
         formulation: :class:`Formulation` (inverse dynamics by default).
         dt: control period [s] (joint-limit bounds and velocity IK use it).
         solver: ``"proxsuite"`` (default, persistent and warm-started) or a qpsolvers name.
+        backup_solver: a qpsolvers name tried on the same problem when the main solver fails
+            (default ``"daqp"``, an active-set solver that is exact where the proximal one
+            stalls); ``None`` for none. The result's level status says when it was used.
         torque_limits: add :class:`TorqueLimits` from the model's effort limits (inverse
             dynamics). Pass False to leave them out, or add your own.
         joint_limits: add :class:`JointLimits` from the model's position / velocity limits.
@@ -102,6 +105,7 @@ class WholeBodyController:
         formulation: Formulation = Formulation.INVERSE_DYNAMICS,
         dt: float = 1e-3,
         solver: str = "proxsuite",
+        backup_solver: str | None = "daqp",
         torque_limits: bool = True,
         joint_limits: bool = True,
         regularization: float = 1e-6,
@@ -124,6 +128,7 @@ class WholeBodyController:
         self.dt = float(dt)
         self.solver_name = solver
         make_solver(solver)  # fail now on an unknown name
+        self._backup = None if backup_solver is None else make_solver(backup_solver)
         self.regularization = float(regularization)
         self.cascade_tolerance = float(cascade_tolerance)
         self.fallback_damping = as_gain(fallback_damping, robot.na, "fallback_damping")
@@ -397,6 +402,11 @@ class WholeBodyController:
                     up[r : r + m] = center + tol
                     r += m
             sol = self._solvers[i].solve(lv.H, lv.g, problem.E, problem.e, C, lo, up)
+            if not sol.found and self._backup is not None:
+                first = sol
+                sol = self._backup.solve(lv.H, lv.g, problem.E, problem.e, C, lo, up)
+                sol.status = f"{first.status}; backup {self._backup.name}: {sol.status}"
+                sol.solve_time += first.solve_time
             total += sol.solve_time
             reports.append(
                 LevelReport(lv.level, sol.found, sol.status, sol.solve_time, sol.iterations)

@@ -20,6 +20,7 @@ import proxsuite
 from .errors import InvalidInput, SolverNotFound
 
 _SOLVED = proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
+_MAX_ITER = proxsuite.proxqp.QPSolverOutput.PROXQP_MAX_ITER_REACHED
 _STATUS_NAMES = {v: k for k, v in proxsuite.proxqp.QPSolverOutput.__members__.items()}
 
 __all__ = [
@@ -100,7 +101,8 @@ class ProxsuiteSolver(QpSolver):
     Args:
         eps_abs: absolute tolerance of proxsuite.
         eps_rel: relative tolerance of proxsuite.
-        max_iter: iteration limit.
+        max_iter: limit of proxsuite's outer iterations.
+        max_iter_in: limit of its inner iterations per outer one.
         tolerance: accepted constraint violation of the returned solution.
     """
 
@@ -111,10 +113,12 @@ class ProxsuiteSolver(QpSolver):
         *,
         eps_abs: float = 1e-8,
         eps_rel: float = 1e-10,
-        max_iter: int = 1000,
+        max_iter: int = 200,
+        max_iter_in: int = 100,
         tolerance: float = 1e-6,
     ):
         super().__init__(tolerance)
+        self.max_iter_in = int(max_iter_in)
         self.eps_abs = float(eps_abs)
         self.eps_rel = float(eps_rel)
         self.max_iter = int(max_iter)
@@ -122,6 +126,18 @@ class ProxsuiteSolver(QpSolver):
         self._dims: tuple[int, int, int] | None = None
         self.n_builds = 0
         self.n_cold_retries = 0
+
+    def _usable(self, info) -> bool:
+        """Solved, or stopped by the iteration limit at a point that satisfies the constraints
+        within ``tolerance`` and is (near) optimal: proxsuite's absolute tolerances are strict
+        for problems with forces of hundreds of newtons, and such a point is a valid command."""
+        if info.status == _SOLVED:
+            return True
+        return (
+            info.status == _MAX_ITER
+            and float(info.pri_res) <= self.tolerance
+            and float(info.dua_res) <= 1e3 * self.eps_abs
+        )
 
     def reset(self) -> None:
         """Forget the solver object (the next solve builds a new one)."""
@@ -152,7 +168,7 @@ class ProxsuiteSolver(QpSolver):
         if warm:
             self._qp.update(*args)
             self._qp.solve()
-            if self._qp.results.info.status != _SOLVED:
+            if not self._usable(self._qp.results.info):
                 # a warm start (stale preconditioner and proximal parameters from a different
                 # problem) can end in a false infeasibility: retry once from scratch
                 self.n_cold_retries += 1
@@ -167,6 +183,9 @@ class ProxsuiteSolver(QpSolver):
             # cascade levels (bands of width 2e-6) infeasible: be strict
             qp.settings.eps_primal_inf = 1e-12
             qp.settings.max_iter = self.max_iter
+            # max_iter bounds the outer iterations only; bound the inner ones too, so that a
+            # hard tick costs milliseconds, not seconds (1000 x 1500 inner iterations seen)
+            qp.settings.max_iter_in = self.max_iter_in
             qp.settings.verbose = False
             # H is positive definite by construction (regularised): the problem can't be
             # unbounded, so don't let a tiny eigenvalue pass for dual infeasibility
@@ -182,7 +201,7 @@ class ProxsuiteSolver(QpSolver):
         elapsed = time.perf_counter() - t0
         info = self._qp.results.info
         status = _STATUS_NAMES.get(info.status) or str(info.status).split(".")[-1]
-        if info.status != _SOLVED:
+        if not self._usable(info):
             self.reset()  # do not warm start from a failed solve
             return QpSolution(False, None, status, elapsed, int(info.iter))
         x = self._qp.results.x.copy()
