@@ -196,6 +196,7 @@ class TriFingerSystem:
             goal_position=goal_p,
             rotation_axis=prim.axis,
             tip_radius=self.ctrl.tip_radius,
+            turn=None if prim.axis is None else prim.rotation @ est.rotation.T,
         )
         at_face = self._pregrasp()
         top = est.position[2] + float(np.max(np.abs(est.rotation) @ self.ctrl.object_half_sizes))
@@ -304,7 +305,7 @@ class TriFingerSystem:
             return False
         est = self.estimator.estimate
         err = np.linalg.norm(pin.log3(prim.rotation @ est.rotation.T))
-        if err < 0.25 or self.fsm.time_in_state(self.t) > self._ref.duration + 2.0:
+        if err < 0.1 or self.fsm.time_in_state(self.t) > self._ref.duration + 2.0:
             return True
         return False
 
@@ -318,7 +319,6 @@ class TriFingerSystem:
         self._ref = PoseReference(
             np.array([est.position, down]),
             est.rotation,
-            down,
             prim.rotation,
             self.t,
             self.gains.object_speed_mps,

@@ -99,6 +99,7 @@ def plan_grasp(
     n_fingers: int | None = None,
     low_contact: float = 0.0,
     keep_goal_face_free: bool = False,
+    turn: np.ndarray | None = None,
 ) -> GraspPlan:
     """Choose the faces and fingers of a grasp.
 
@@ -116,6 +117,9 @@ def plan_grasp(
             along the table, as in the original method). False (the lifting grasp): all four
             choices of the free face are tried, and the fingers are matched to the faces by
             their directions at the start and at the goal (reach at both ends).
+        turn: (3, 3) the world rotation the primitive applies (with ``rotation_axis``): the
+            third finger goes on the face that this turn brings to the top (it ends pressing
+            down on the top face instead of under the object).
         low_contact: how far below the face centre the contact points are, as a fraction
             of the face's half height (the tip stays clear of the table).
 
@@ -159,6 +163,9 @@ def plan_grasp(
         ax = np.asarray(rotation_axis, dtype=float) / np.linalg.norm(rotation_axis)
         through = [f for f in vertical if abs(normals_w[f] @ ax) > 0.7]
         others = [f for f in vertical if f not in through]
+        if turn is not None and others:
+            up_after = [float((np.asarray(turn) @ normals_w[f])[2]) for f in others]
+            others = [others[int(np.argmax(up_after))]]
         candidates = [through + [o] for o in others] if len(through) == 2 else []
     if not candidates:
         free_options = vertical
