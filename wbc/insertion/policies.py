@@ -262,6 +262,11 @@ class HybridPolicy(Policy):
         inside_stiffness: float = 150.0,
         search_amplitude_m: float | None = None,
         search_frequencies_hz: tuple[float, float] = (1.1, 1.7),
+        max_offset_m: float = 0.008,
+        caught_depth_m: float = 5e-5,
+        caught_lateral_m: float = 6e-4,
+        fallback_s: float = 0.3,
+        search_gain: float = 0.35,
     ):
         super().__init__(geometry)
         if not 0.0 < correction_gain <= 1.0:
@@ -288,7 +293,11 @@ class HybridPolicy(Policy):
         self.max_lead_m = float(max_lead_m)
         self.correction_gain = float(correction_gain)
         self.correction_speed_m_s = float(correction_speed_m_s)
-        self.max_offset_m = 0.008  # friction (joints + surface) at 1000 N/m: < ~7 mm
+        self.max_offset_m = float(max_offset_m)
+        self.caught_depth_m = float(caught_depth_m)
+        self.caught_lateral_m = float(caught_lateral_m)
+        self.fallback_s = float(fallback_s)
+        self.search_gain = float(search_gain)  # friction lag at 1000 N/m: up to ~10 mm
         self.max_offset_rad = np.radians(4.0)
         self.push_force_n = float(push_force_n)
         self.push_damping = float(push_damping)
@@ -315,6 +324,13 @@ class HybridPolicy(Policy):
         lateral = np.abs(obs.position[:2] - g.hole_position[:2])
         return bool(obs.position[2] < g.surface_z - 5e-4 and np.all(lateral <= g.gap + 3e-4))
 
+    def _caught(self, obs: Observation) -> bool:
+        """On the rim, the tip has dipped below the surface near the axis: an edge is in."""
+        g = self.geometry
+        lateral = np.abs(obs.position[:2] - g.hole_position[:2])
+        dipped = obs.position[2] < g.surface_z - self.caught_depth_m
+        return bool(dipped and np.all(lateral <= g.gap + self.caught_lateral_m))
+
     def reset(self, obs: Observation) -> None:
         g = self.geometry
         self.history = []
@@ -325,6 +341,7 @@ class HybridPolicy(Policy):
         # height set-point correction while holding [m]; starts at the typical z friction
         # offset at 1000 N/m (the tip stops ~4-5 mm above a target approached from above)
         self.offset_z = -self.z_friction_offset_m
+        self.out_since = None  # INSERT: since when the tip is back above the surface [s]
         self.released = False  # DESCEND: aligned, going down through the entrance
         self.hold_start = None
         height = obs.position[2] - g.surface_z
@@ -339,10 +356,10 @@ class HybridPolicy(Policy):
         else:
             self._set_phase(HybridPhase.TRANSFER, obs)
 
-    def _correct(self, obs: Observation) -> None:
+    def _correct(self, obs: Observation, gain: float | None = None) -> None:
         """Set-point correction toward the hole axis and the goal orientation."""
         g = self.geometry
-        a = self.correction_gain
+        a = self.correction_gain if gain is None else gain
         if np.linalg.norm(obs.velocity[:2]) < self.correction_speed_m_s:
             self.offset_xy = np.clip(
                 self.offset_xy + a * (g.hole_position[:2] - obs.position[:2]),
@@ -381,11 +398,18 @@ class HybridPolicy(Policy):
             else:
                 return self._descend(obs, height)
         if self.phase is HybridPhase.SEARCH:
-            if self._entered(obs):
+            if self._entered(obs) or self._caught(obs):
                 self._set_phase(HybridPhase.INSERT, obs)
             else:
                 return self._search(obs)
         if self.phase is HybridPhase.INSERT:
+            # not really in (the tip is back on the surface for a while): search again
+            out = obs.position[2] > g.surface_z - self.caught_depth_m
+            self.out_since = (self.out_since or obs.t) if out else None
+            if self.out_since is not None and obs.t - self.out_since >= self.fallback_s:
+                self.out_since = None
+                self._set_phase(HybridPhase.SEARCH, obs)
+                return self._search(obs)
             return self._insert(obs)
         return Command(pin.SE3(self.target_rotation, self.target_position.copy()), _stiffness(1e3))
 
@@ -436,7 +460,7 @@ class HybridPolicy(Policy):
 
     def _search(self, obs: Observation) -> Command:
         g = self.geometry
-        self._correct(obs)
+        self._correct(obs, self.search_gain)
         phase = 2.0 * np.pi * self.search_frequencies_hz * (obs.t - self.phase_start)
         wiggle = self.search_amplitude_m * np.sin(phase + np.array([0.0, 0.5 * np.pi]))
         self.target_position[:2] = g.hole_position[:2] + self.offset_xy + wiggle
