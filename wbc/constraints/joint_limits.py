@@ -32,17 +32,30 @@ class JointLimits(Constraint):
 
     Args:
         robot: the model (limits from its description; infinite limits are skipped).
-        braking_acceleration: deceleration [rad/s² or m/s²] assumed available near a limit.
+        braking_acceleration: deceleration [rad/s² or m/s²] of the smooth braking envelope.
+        max_deceleration: the largest deceleration [rad/s² or m/s²] asked of a joint that is
+            already faster than the envelope allows (the hard one-step bound still holds).
         margin: distance kept from the position limits [rad or m].
     """
 
     name = "joint_limits"
 
     def __init__(
-        self, robot: RobotModel, *, braking_acceleration: float = 20.0, margin: float = 0.0
+        self,
+        robot: RobotModel,
+        *,
+        braking_acceleration: float = 20.0,
+        max_deceleration: float = 200.0,
+        margin: float = 0.0,
     ):
         if not braking_acceleration > 0:
             raise InvalidInput(f"braking_acceleration must be > 0, got {braking_acceleration}")
+        if not max_deceleration >= braking_acceleration:
+            raise InvalidInput(
+                f"max_deceleration must be >= braking_acceleration ({braking_acceleration}), "
+                f"got {max_deceleration}"
+            )
+        self.max_deceleration = float(max_deceleration)
         if not margin >= 0:
             raise InvalidInput(f"margin must be >= 0, got {margin}")
         self.q_lower = robot.position_lower + margin
@@ -78,13 +91,21 @@ class JointLimits(Constraint):
         np.subtract(self._limits, np.concatenate((qa, qa)), out=d)
         d *= self._signs
         np.maximum(d, 0.0, out=d)
-        # allowed speed toward each limit: min(sqrt(2 a_brake d), d / dt, v_max)
-        allowed = np.sqrt(d * (2.0 * self.a_brake))
-        np.minimum(allowed, d * (1.0 / dt), out=allowed)
-        np.minimum(allowed, self._v_limit2, out=allowed)
-        # v⁺ = v + q̈ dt within [−allowed_lo, allowed_up]: never empty since allowed >= 0
-        upper = (allowed[:n] - va) / dt
-        lower = (-allowed[n:] - va) / dt
+        inv_dt = 1.0 / dt
+        # hard: the next step may not cross the limit (v⁺ <= d / dt), nor the velocity limit
+        hard = np.minimum(d * inv_dt, self._v_limit2)
+        # soft: brake smoothly, v⁺ <= sqrt(2 a_brake d); a state already outside that envelope
+        # is asked for at most max_deceleration, never an impossible one-step stop
+        soft = np.sqrt(d * (2.0 * self.a_brake))
+        v2 = np.concatenate((va, -va))  # speed toward each limit
+        bound = np.minimum(
+            (hard - v2) * inv_dt, np.maximum((soft - v2) * inv_dt, -self.max_deceleration)
+        )
+        # the box never empties: v⁺ = 0 satisfies both sides whenever |v| allows it, and
+        # each side's bound is at least −max(max_deceleration, |v| / dt)
+        upper = bound[:n]
+        lower = -bound[n:]
+        np.minimum(lower, upper, out=lower)
         return lower, upper
 
     def fill(self, ctx, E, e, C, lower, upper):
