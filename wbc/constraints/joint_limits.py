@@ -92,11 +92,12 @@ class JointLimits(Constraint):
         d *= self._signs
         np.maximum(d, 0.0, out=d)
         inv_dt = 1.0 / dt
-        # hard: the next step may not cross the limit (v⁺ <= d / dt), nor the velocity limit
-        hard = np.minimum(d * inv_dt, self._v_limit2)
-        # soft: brake smoothly, v⁺ <= sqrt(2 a_brake d); a state already outside that envelope
-        # is asked for at most max_deceleration, never an impossible one-step stop
-        soft = np.sqrt(d * (2.0 * self.a_brake))
+        # hard: the next step may not cross the position limit (v⁺ <= d / dt)
+        hard = d * inv_dt
+        # soft: brake smoothly, v⁺ <= sqrt(2 a_brake d), and respect the velocity limit; a
+        # state already outside (too fast) is asked for at most max_deceleration, never an
+        # impossible one-step stop
+        soft = np.minimum(np.sqrt(d * (2.0 * self.a_brake)), self._v_limit2)
         v2 = np.concatenate((va, -va))  # speed toward each limit
         bound = np.minimum(
             (hard - v2) * inv_dt, np.maximum((soft - v2) * inv_dt, -self.max_deceleration)
