@@ -51,7 +51,7 @@ def test_unknown_demo_names_the_valid_demos(capsys):
     assert exc.value.code == 2
     err = capsys.readouterr().err
     assert "invalid choice: 'nope'" in err
-    for name in ("trifinger", "insertion", "humanoid"):
+    for name in ("trifinger", "insertion"):
         assert f"'{name}'" in err
 
 
@@ -59,7 +59,6 @@ def test_demo_paths_are_next_to_the_package():
     root = cli.demo_path("trifinger").parents[1]
     assert (root / "wbc" / "cli.py").is_file()
     assert cli.demo_path("insertion").name == "panda_insertion.py"
-    assert cli.demo_path("humanoid").name == "humanoid_push.py"
     with pytest.raises(wbc.WbcError, match="valid demos: \\['trifinger', 'insertion'"):
         cli.demo_path("nope")
 
@@ -74,14 +73,14 @@ def test_missing_demo_script_says_which_and_why(tmp_path, monkeypatch, capsys):
 
 
 def test_demo_dispatch_passes_the_remaining_args(tmp_path, monkeypatch, capsys):
-    script = tmp_path / "humanoid_push.py"
+    script = tmp_path / "trifinger_cube.py"
     script.write_text(
         "def main(argv=None):\n    print('demo got', argv)\n    return 3 if '--fail' in argv else 0\n"
     )
     monkeypatch.setattr(cli, "demo_path", lambda name: script)
-    assert cli.main(["demo", "humanoid", "--steps", "10", "--help"]) == 0
+    assert cli.main(["demo", "trifinger", "--steps", "10", "--help"]) == 0
     assert capsys.readouterr().out.strip() == "demo got ['--steps', '10', '--help']"
-    assert cli.main(["demo", "humanoid", "--fail"]) == 3
+    assert cli.main(["demo", "trifinger", "--fail"]) == 3
 
 
 def test_demo_script_without_main_is_an_error(tmp_path, monkeypatch, capsys):

@@ -3,7 +3,7 @@
 .. code-block:: text
 
     wbc bench [--case NAME ...] [--ticks N] [--quick] [--json FILE] [--compare A B]
-    wbc demo {trifinger,insertion,humanoid} [ARGS ...]
+    wbc demo {trifinger,insertion} [ARGS ...]
     wbc models
     wbc --version
 
@@ -32,7 +32,6 @@ __all__ = ["DEMOS", "main", "build_parser", "demo_path"]
 DEMOS: dict[str, str] = {
     "trifinger": "trifinger_cube",
     "insertion": "panda_insertion",
-    "humanoid": "humanoid_push",
 }
 
 
