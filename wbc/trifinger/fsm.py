@@ -38,6 +38,9 @@ _PRESS_M = 0.02  # how far inside the face the Into targets go at most [m]
 _PRESS_SPEED_MPS = 0.02  # speed of the Into targets into the faces [m/s]
 _LOST_M = 0.03  # camera object this far from the fingertips' centre: lost [m]
 _LIFT_M = 0.015  # the object travels this much above the higher of start and goal [m]
+_RETREAT_M = 0.03  # Reset from a grasp: the tips first move this far off the faces [m]
+_FLIP_CLEARANCE_M = 0.006  # the turning edges of a flip clear the table by this [m]
+_TURN_DONE_RAD = 0.1  # a placed primitive's orientation reached within this angle [rad]  # the object travels this much above the higher of start and goal [m]
 
 
 def level_rotation(rotation: np.ndarray) -> np.ndarray:
@@ -90,6 +93,7 @@ class TriFingerSystem:
         self.gains = self.ctrl.gains
         self.estimator = ObjectEstimator(filter_gain)
         self.drop_time_s = float(drop_time_s)
+        self.release_flips = True
         model = scene.robot.model
         self._model, self._data = model, model.createData()
         self._tip_ids = [scene.robot.frame_id(f) for f in self.ctrl.frames]
@@ -168,20 +172,36 @@ class TriFingerSystem:
                 est.rotation,
                 self.goal.position,
                 self.goal_rotation,
-                lift_height_m=float(np.linalg.norm(half)) + 0.012,
+                lift_height_m=float(np.sqrt(2.0) * np.max(half)) + _FLIP_CLEARANCE_M,
             )
         else:
             self.primitives = [Primitive("goal", self.goal.position, est.rotation, None, False)]
 
     # ------------------------------------------------------------------ states
     def _enter_reset(self, _ctx=None) -> None:
-        if self.ctrl.fingers:
+        held = list(self.ctrl.fingers)
+        if held:
             self.ctrl.release()
         self.estimator.set_grasp((), self.tips, self.t)
+        self._home_pending = False
+        if held and self.plan is not None:
+            # first away from the faces (moving up along them would drag the object)
+            est = self.estimator.estimate
+            away = self.tips.copy()
+            normals = self.plan.normals_world(est.rotation)
+            away[held] += _RETREAT_M * normals[: len(held)]
+            self._traj = MinJerk(self.tips, away, self.t, 0.15)
+            self._home_pending = True
+            return
         up = self.home_tips.copy()
         self._traj = MinJerk.with_speed(self.tips, up, self.t, self.gains.tip_speed_mps, 0.4)
 
     def _reset_done(self, _ctx=None) -> bool:
+        if self._home_pending and self._traj_done():
+            self._home_pending = False
+            self._traj = MinJerk.with_speed(
+                self.tips, self.home_tips, self.t, self.gains.tip_speed_mps, 0.4
+            )
         return self._traj_done() and self.fsm.time_in_state(self.t) > 0.5
 
     def _enter_align(self, _ctx=None) -> None:
@@ -300,14 +320,17 @@ class TriFingerSystem:
             self.fsm.fail("object dropped (fingertip sensors lost the object)")
 
     def _primitive_done(self, _ctx=None) -> bool:
+        # a placed primitive (flip or yaw step) ends as soon as the object is within
+        # _TURN_DONE_RAD of its orientation (in the plant the object can turn ahead of the
+        # reference; holding on would carry it past), or on a timeout
         prim = self._current_primitive()
-        if not prim.place or not self._ref.done(self.t):
+        if not prim.place:
             return False
         est = self.estimator.estimate
         err = np.linalg.norm(pin.log3(prim.rotation @ est.rotation.T))
-        if err < 0.1 or self.fsm.time_in_state(self.t) > self._ref.duration + 2.0:
+        if err < _TURN_DONE_RAD:
             return True
-        return False
+        return self.fsm.time_in_state(self.t) > self._ref.duration + 2.0
 
     def _enter_place(self, _ctx=None) -> None:
         est = self.estimator.estimate
@@ -326,4 +349,7 @@ class TriFingerSystem:
         )
 
     def _placed(self, _ctx=None) -> bool:
+        if self._current_primitive().kind == "flip" and self.release_flips:
+            # let go at once: lowering it on a hinge of two fingers lets it turn on
+            return True
         return self._ref.done(self.t) and self.fsm.time_in_state(self.t) > self._ref.duration + 0.3
