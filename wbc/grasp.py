@@ -36,7 +36,14 @@ def grasp_matrix(points: np.ndarray, center: np.ndarray) -> np.ndarray:
     return G
 
 
-def internal_force_projector(G: np.ndarray) -> np.ndarray:
+def internal_force_projector(G: np.ndarray, regularization: float = 1e-10) -> np.ndarray:
     """``P = I − G⁺ G (3n, 3n)``: projects contact forces onto the internal forces (null(G)),
-    the ones that squeeze the object without changing its wrench."""
-    return np.eye(G.shape[1]) - np.linalg.pinv(G) @ G
+    the ones that squeeze the object without changing its wrench.
+
+    ``G⁺ G`` is computed as ``Gᵀ (G Gᵀ + ε I)⁻¹ G`` (one 6×6 solve instead of an SVD per
+    tick); ε only matters for a rank-deficient G (two contacts), where it selects the
+    minimum-norm solution like the pseudo-inverse does.
+    """
+    GGt = G @ G.T
+    GGt.flat[:: GGt.shape[0] + 1] += regularization
+    return np.eye(G.shape[1]) - G.T @ np.linalg.solve(GGt, G)
