@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -71,6 +72,25 @@ def _plots(directory: Path, level: int, k: int, result, mu: float) -> None:
     print(f"plot: {path}")
 
 
+class _LazyVideo:
+    """An ``on_tick`` hook that films the episode (the plant exists only once it runs)."""
+
+    def __init__(self, path: Path):
+        os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering
+        self.path = path
+        self.recorder = None
+
+    def __call__(self, t: float, plant, system) -> None:
+        if self.recorder is None:
+            from wbc.render import VideoRecorder  # optional dependency (imageio)
+
+            self.recorder = VideoRecorder(plant, self.path, fps=30.0)
+        self.recorder.capture()
+
+    def close(self):
+        return None if self.recorder is None else self.recorder.close()
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="trifinger_cube", description=__doc__.split("\n")[0])
     parser.add_argument("--level", type=int, nargs="+", default=[3], choices=LEVELS)
@@ -87,10 +107,23 @@ def main(argv: list[str] | None = None) -> int:
     cam.add_argument("--ideal-camera", action="store_true", help="true pose every tick (default)")
     parser.add_argument("--json", type=Path)
     parser.add_argument("--plots", type=Path)
-    parser.add_argument("--video", type=Path)
+    parser.add_argument("--video", type=Path, help="film the first episode (.mp4)")
+    parser.add_argument(
+        "--evaluate",
+        action="store_true",
+        help="the evaluation table: levels 1-4, 20 fixed goals each (--episodes to change)",
+    )
     args = parser.parse_args(argv)
     if args.episodes < 1:
         parser.error("--episodes must be >= 1")
+    if args.evaluate:
+        if "--level" not in (argv if argv is not None else sys.argv[1:]):  # all levels
+            args.level = list(LEVELS)
+        given = argv if argv is not None else sys.argv[1:]
+        if "--episodes" not in given:
+            args.episodes = 20
+        if "--episode-seconds" not in given:
+            args.episode_seconds = 15.0  # the benchmark's budget
     scene = make_scene(args.object)
     half = 0.5 * np.array(scene.params[f"{args.object}_size_m"])
     table = {}
@@ -105,16 +138,15 @@ def main(argv: list[str] | None = None) -> int:
         )
         rows = []
         for k, task in enumerate(_progress(tasks, f"level {level}")):
-            video = None
-            if args.video is not None:
-                from wbc.render import VideoRecorder  # noqa: F401  (optional dependency)
-
-                print("--video: not wired yet in this version", file=sys.stderr)
+            film = args.video is not None and level == args.level[0] and k == 0
+            video = _LazyVideo(args.video) if film else None
             t0 = time.perf_counter()
-            result = run_episode(task, config, video=video)
+            result = run_episode(task, config, on_tick=video)
             row = result.summary()
             row["wall_s"] = time.perf_counter() - t0
             rows.append(row)
+            if video is not None:
+                print(f"video: {video.close()}")
             if args.plots is not None:
                 _plots(args.plots, level, args.seed + k, result, config_mu(config))
         costs = np.array([r["cost"] for r in rows])
