@@ -267,6 +267,8 @@ class HybridPolicy(Policy):
         caught_lateral_m: float = 6e-4,
         fallback_s: float = 0.3,
         search_gain: float = 0.35,
+        flip_fraction: float = 0.8,
+        flip_error_m: float | None = None,
     ):
         super().__init__(geometry)
         if not 0.0 < correction_gain <= 1.0:
@@ -293,11 +295,13 @@ class HybridPolicy(Policy):
         self.max_lead_m = float(max_lead_m)
         self.correction_gain = float(correction_gain)
         self.correction_speed_m_s = float(correction_speed_m_s)
-        self.max_offset_m = float(max_offset_m)
+        self.max_offset_m = float(max_offset_m)  # friction lag at 1000 N/m: up to ~10 mm
         self.caught_depth_m = float(caught_depth_m)
         self.caught_lateral_m = float(caught_lateral_m)
         self.fallback_s = float(fallback_s)
-        self.search_gain = float(search_gain)  # friction lag at 1000 N/m: up to ~10 mm
+        self.search_gain = float(search_gain)
+        self.flip_fraction = float(flip_fraction)
+        self.flip_error_m = geometry.gap if flip_error_m is None else float(flip_error_m)
         self.max_offset_rad = np.radians(4.0)
         self.push_force_n = float(push_force_n)
         self.push_damping = float(push_damping)
@@ -361,8 +365,14 @@ class HybridPolicy(Policy):
         g = self.geometry
         a = self.correction_gain if gain is None else gain
         if np.linalg.norm(obs.velocity[:2]) < self.correction_speed_m_s:
+            error = g.hole_position[:2] - obs.position[:2]
+            # overshot on an axis (error against the offset): the joint friction now acts the
+            # other way, so the offset that moved the peg here is needed with the other sign
+            flip = (error * self.offset_xy < 0) & (np.abs(error) > self.flip_error_m)
+            flip &= np.abs(self.offset_xy) > 2e-3
+            self.offset_xy = np.where(flip, -self.flip_fraction * self.offset_xy, self.offset_xy)
             self.offset_xy = np.clip(
-                self.offset_xy + a * (g.hole_position[:2] - obs.position[:2]),
+                self.offset_xy + a * error,
                 -self.max_offset_m,
                 self.max_offset_m,
             )
