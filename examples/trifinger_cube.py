@@ -105,6 +105,12 @@ def main(argv: list[str] | None = None) -> int:
     cam = parser.add_mutually_exclusive_group()
     cam.add_argument("--camera-noise", action="store_true", help="10 Hz, 90 ms, 2 mm, 2 deg")
     cam.add_argument("--ideal-camera", action="store_true", help="true pose every tick (default)")
+    parser.add_argument(
+        "--l4-strategy",
+        default="direct",
+        choices=["direct", "decompose"],
+        help="level 4: one grasp (at most 1.8 rad) or flips / yaw steps with re-grasps",
+    )
     parser.add_argument("--json", type=Path)
     parser.add_argument("--plots", type=Path)
     parser.add_argument("--video", type=Path, help="film the first episode (.mp4)")
@@ -135,6 +141,7 @@ def main(argv: list[str] | None = None) -> int:
             seconds=args.episode_seconds,
             camera="noisy" if args.camera_noise else "ideal",
             stop_when_held=not args.full_episodes,
+            rotation_strategy=args.l4_strategy,
         )
         rows = []
         for k, task in enumerate(_progress(tasks, f"level {level}")):

@@ -60,6 +60,9 @@ class EpisodeConfig:
         hold_cost: cost threshold of "held" (default: the level's target cost).
         seed: seed of the camera noise.
         record: keep per-tick arrays (cost, states, forces).
+        rotation_strategy: level 4, ``"direct"`` or ``"decompose"`` (see
+            :data:`~wbc.trifinger.fsm.ROTATION_STRATEGIES`); max_in_hand_rad: the largest
+            turn of the direct strategy [rad].
     """
 
     object: str = "cube"
@@ -72,6 +75,8 @@ class EpisodeConfig:
     hold_cost: float | None = None
     seed: int = 0
     record: bool = True
+    rotation_strategy: str = "direct"
+    max_in_hand_rad: float = 1.8
 
 
 @dataclass
@@ -158,7 +163,14 @@ def run_episode(
         camera = ObjectPoseCamera(plant, "object", seed=config.seed, **TRIFINGER_CAMERA)
         filter_gain = 0.15
     system = TriFingerSystem(
-        scene, task.goal, task.level, config.mode, config.gains, filter_gain=filter_gain
+        scene,
+        task.goal,
+        task.level,
+        config.mode,
+        config.gains,
+        filter_gain=filter_gain,
+        rotation_strategy=config.rotation_strategy,
+        max_in_hand_rad=config.max_in_hand_rad,
     )
     hold_cost = TARGET_COST[task.level] if config.hold_cost is None else config.hold_cost
     n_ticks = int(round(config.seconds / plant.control_period))

@@ -20,6 +20,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from wbc.errors import InvalidInput
 from wbc.fsm import State, StateMachine
 from wbc.models.trifinger import HOME_CONFIGURATION
 
@@ -29,9 +30,12 @@ from .estimator import ObjectEstimator
 from .grasp import GraspPlan, plan_grasp
 from .primitives import MinJerk, PoseReference, Primitive, decompose_rotation
 
-__all__ = ["TriFingerSystem", "STATES"]
+__all__ = ["TriFingerSystem", "STATES", "ROTATION_STRATEGIES"]
 
 STATES = ("reset", "align", "lower", "into", "goal", "place")
+#: level 4: "direct" (one grasp, at most max_in_hand_rad along the geodesic) or "decompose"
+#: (flips and yaw steps of at most 90 deg with re-grasps, :func:`decompose_rotation`)
+ROTATION_STRATEGIES = ("direct", "decompose")
 _CLEARANCE_M = 0.025  # pre-grasp distance of the tip surface from the face [m]
 _ABOVE_M = 0.03  # height of the align points above the object's top [m]
 _PRESS_M = 0.02  # how far inside the face the Into targets go at most [m]
@@ -84,7 +88,15 @@ class TriFingerSystem:
         filter_gain: float = 1.0,
         drop_time_s: float = 0.2,
         dt: float = 0.001,
+        rotation_strategy: str = "direct",
+        max_in_hand_rad: float = 1.8,
     ):
+        if rotation_strategy not in ROTATION_STRATEGIES:
+            raise InvalidInput(
+                f"unknown rotation_strategy {rotation_strategy!r}; valid: {ROTATION_STRATEGIES}"
+            )
+        self.rotation_strategy = rotation_strategy
+        self.max_in_hand_rad = float(max_in_hand_rad)
         self.scene = scene
         self.level = int(level)
         self.goal = goal
@@ -166,7 +178,7 @@ class TriFingerSystem:
 
     def _make_primitives(self) -> None:
         est = self.estimator.estimate
-        if self.level == 4:
+        if self.level == 4 and self.rotation_strategy == "decompose":
             half = self.ctrl.object_half_sizes
             self.primitives = decompose_rotation(
                 est.rotation,
@@ -174,6 +186,14 @@ class TriFingerSystem:
                 self.goal_rotation,
                 lift_height_m=float(np.sqrt(2.0) * np.max(half)) + _FLIP_CLEARANCE_M,
             )
+        elif self.level == 4:
+            # one grasp: along the geodesic to the goal orientation, at most max_in_hand_rad
+            turn = pin.log3(self.goal_rotation @ est.rotation.T)
+            angle = float(np.linalg.norm(turn))
+            rotation = self.goal_rotation
+            if angle > self.max_in_hand_rad:
+                rotation = pin.exp3(turn * (self.max_in_hand_rad / angle)) @ est.rotation
+            self.primitives = [Primitive("goal", self.goal.position, rotation, None, False)]
         else:
             self.primitives = [Primitive("goal", self.goal.position, est.rotation, None, False)]
 
