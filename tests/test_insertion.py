@@ -17,6 +17,7 @@ from wbc.insertion import (
     HoleGeometry,
     HybridPhase,
     InsertionSystem,
+    Observation,
     home_pose,
     make_policy,
     run_episode,
@@ -148,3 +149,41 @@ def test_bad_inputs_name_the_choices(system, geometry):
     with pytest.raises(InvalidInput, match="integral_gain must be <="):
         system.apply_command(Command(home_pose(system), np.full(6, 40.0), np.full(6, 50.0)))
     assert system.command is before  # nothing half-applied
+
+
+def _observation(geometry: HoleGeometry, offset_m, t: float = 1.0) -> Observation:
+    """A synthetic observation at rest: the tip at ``hole entrance + offset_m``, aligned."""
+    position = geometry.hole_position + np.asarray(offset_m, dtype=float)
+    return Observation(
+        t, position, geometry.goal.rotation.copy(), np.zeros(6), np.zeros(3), np.zeros(6),
+        geometry.goal.copy(), geometry.goal.copy(),
+    )  # fmt: skip
+
+
+def test_hybrid_correction_flips_the_offset_after_an_overshoot(geometry):
+    """Stuck 1 mm past the axis with the set point 5 mm ahead (the friction it needed to get
+    there): the offset changes sign (-0.8 x 5 mm) and adds the usual correction step."""
+    policy = make_policy("hybrid", geometry)
+    obs = _observation(geometry, (0.001, -0.0002, 0.003))
+    policy.reset(obs)
+    policy.offset_xy = np.array([0.005, -0.0003])
+    policy._correct(obs)
+    a = policy.correction_gain
+    # x overshot by more than the gap: flipped; y error 0.2 mm < gap: integrated only
+    np.testing.assert_allclose(policy.offset_xy, [-0.004 - a * 0.001, -0.0003 + a * 0.0002])
+
+
+def test_hybrid_falls_back_to_search_when_back_on_the_surface(geometry):
+    """INSERT that finds the tip on the surface for fallback_s goes back to SEARCH; a tip
+    that dipped into the hole on the rim (an edge caught) goes to INSERT."""
+    policy = make_policy("hybrid", geometry)
+    below = _observation(geometry, (0.0, 0.0, -0.01), t=0.0)
+    policy.reset(below)
+    assert policy.phase is HybridPhase.INSERT
+    on_surface = (0.0008, 0.0, 0.0001)
+    for k in range(4):
+        policy(_observation(geometry, on_surface, t=0.1 * (k + 1)))
+    assert policy.phase is HybridPhase.SEARCH
+    assert policy.history == [HybridPhase.INSERT, HybridPhase.SEARCH]
+    policy(_observation(geometry, (0.0008, 0.0, -0.0002), t=0.6))  # dipped 0.2 mm, 0.8 mm off
+    assert policy.phase is HybridPhase.INSERT
