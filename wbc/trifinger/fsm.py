@@ -11,6 +11,14 @@
 * **Place** (between the primitives of a rotation decomposition): the object goes down to the
   table, the fingers let go, and the machine starts over at Reset for the next primitive.
 
+Level 4 (``rotation_strategy``): ``"direct"`` turns the object in one grasp along the geodesic
+to the goal orientation, by at most ``max_in_hand_rad``; ``"decompose"`` runs the primitive
+rotations of :func:`~wbc.trifinger.primitives.decompose_rotation` (flips about a horizontal
+axis held by the two fingers on the faces it passes through, let go as soon as the turn is
+within 0.1 rad; yaw steps put down with Place), re-grasping in between. In the MuJoCo plant
+the flips overshoot (the object turns ahead of its reference on the two-finger hinge) and the
+cube often tumbles when let go, so ``"direct"`` is the default.
+
 Timeouts of every state, a dropped object (the fingertip sensors lose the object for
 ``drop_time_s``) or a lost grasp go back to Reset, which re-plans from the object's pose.
 """
