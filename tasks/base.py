@@ -12,6 +12,8 @@ The QP minimises, per priority level, ``Σ_tasks ‖W^{1/2} (A x − b)‖²``.
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
+
 import numpy as np
 
 from wbc.control import PD, TaskController, as_gain
@@ -21,7 +23,7 @@ from wbc.formulation import Formulation, TickContext
 __all__ = ["Task", "MotionTask", "ForceTask"]
 
 
-class Task:
+class Task(ABC):
     """Common part of every task.
 
     Args:
@@ -46,9 +48,9 @@ class Task:
         """Change the weight (scalar or (k,)); takes effect at the next tick."""
         self.weight = as_gain(weight, self.dim, f"task {self.name!r} weight")
 
+    @abstractmethod
     def fill(self, ctx: TickContext, A: np.ndarray, b: np.ndarray) -> None:
         """Write the task's rows ``A (k, nx)`` and ``b (k,)`` in place."""
-        raise NotImplementedError
 
     def _vector(self, value, size: int, what: str) -> np.ndarray:
         """``value`` as a finite float array of shape (size,), or :class:`InvalidInput` naming
@@ -109,9 +111,9 @@ class MotionTask(Task):
         self.error_rate = np.zeros(dim)
         self.reference = np.zeros(dim)
 
+    @abstractmethod
     def compute(self, state) -> None:
         """Set ``J (k, nv)``, ``drift (k,)``, ``error (k,)``, ``error_rate (k,)`` at ``state``."""
-        raise NotImplementedError
 
     def fill(self, ctx: TickContext, A: np.ndarray, b: np.ndarray) -> None:
         self.compute(ctx.state)
@@ -144,8 +146,9 @@ class ForceTask(Task):
     def supports(self, formulation: Formulation) -> bool:
         return formulation is Formulation.INVERSE_DYNAMICS
 
+    @abstractmethod
     def compute_force_rows(self, ctx: TickContext) -> tuple[np.ndarray, np.ndarray]:
-        raise NotImplementedError
+        """``(A_λ (k, n_forces), f* (k,))`` at this tick."""
 
     def fill(self, ctx: TickContext, A: np.ndarray, b: np.ndarray) -> None:
         if ctx.layout.formulation is not Formulation.INVERSE_DYNAMICS:

@@ -16,6 +16,7 @@ acceleration constraint.
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from enum import Enum
 
 import numpy as np
@@ -50,7 +51,7 @@ def _tangent_basis(normal: np.ndarray) -> np.ndarray:
     return np.column_stack((t1, t2, n))
 
 
-class Contact:
+class Contact(ABC):
     """Base class. Subclasses set ``dim`` and implement the four ``*_rows`` / Jacobian methods.
 
     Args:
@@ -98,13 +99,13 @@ class Contact:
         self._pyramid = friction_pyramid(self.mu, self.friction_facets)
 
     # subclasses ------------------------------------------------------------
+    @abstractmethod
     def jacobian(self, state: RobotState) -> np.ndarray:
         """``J_c (dim, nv)``: the map from v to the contact velocity dual to λ."""
-        raise NotImplementedError
 
+    @abstractmethod
     def drift(self, state: RobotState) -> np.ndarray:
         """``J̇_c v (dim,)``."""
-        raise NotImplementedError
 
     @property
     def n_motion(self) -> int:
@@ -121,18 +122,19 @@ class Contact:
         return self.jacobian(state), self.drift(state)
 
     @property
+    @abstractmethod
     def n_inequalities(self) -> int:
-        raise NotImplementedError
+        """Number of inequality rows on this contact's force variables."""
 
+    @abstractmethod
     def inequality_rows(
         self, state: RobotState, C: np.ndarray, lower: np.ndarray, upper: np.ndarray
     ):
         """Fill ``lower <= C λ <= upper`` in place; C is (n_inequalities, dim)."""
-        raise NotImplementedError
 
+    @abstractmethod
     def normal_forces(self, forces: np.ndarray, state: RobotState) -> np.ndarray:
         """Normal component(s) [N] of a solution's forces for this contact."""
-        raise NotImplementedError
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}({self.name!r}, frame={self.frame!r}, mu={self.mu})"

@@ -11,6 +11,7 @@ solve, whatever the back-end says, so an infeasible problem is always reported a
 from __future__ import annotations
 
 import time
+from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from typing import Any
 
@@ -65,7 +66,7 @@ def constraint_violation(x, E, e, C, lower, upper) -> float:
     return worst
 
 
-class QpSolver:
+class QpSolver(ABC):
     """Interface: ``solve(H, g, E, e, C, lower, upper) -> QpSolution``."""
 
     name = "base"
@@ -73,8 +74,9 @@ class QpSolver:
     def __init__(self, tolerance: float = 1e-6):
         self.tolerance = float(tolerance)
 
+    @abstractmethod
     def solve(self, H, g, E, e, C, lower, upper) -> QpSolution:
-        raise NotImplementedError
+        """Solve the QP; never raises on a hard or infeasible problem (``found`` says)."""
 
     def _check(self, x, E, e, C, lower, upper, status, solve_time, iterations) -> QpSolution:
         if x is None or not np.all(np.isfinite(x)):

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
+
 import numpy as np
 
 from ..formulation import Layout, TickContext
@@ -9,7 +11,7 @@ from ..formulation import Layout, TickContext
 __all__ = ["Constraint"]
 
 
-class Constraint:
+class Constraint(ABC):
     """A constraint fills equality and inequality rows in preallocated blocks.
 
     Subclasses give their row counts for a layout (fixed while the structure is unchanged) and
@@ -32,6 +34,7 @@ class Constraint:
         after the blocks are allocated). ``fill`` then writes only what changes per tick."""
         return None
 
+    @abstractmethod
     def fill(
         self,
         ctx: TickContext,
@@ -41,7 +44,7 @@ class Constraint:
         lower: np.ndarray,
         upper: np.ndarray,
     ) -> None:
-        raise NotImplementedError
+        """Write this tick's varying entries into the blocks (see the class docstring)."""
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}()"
