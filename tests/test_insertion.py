@@ -174,9 +174,9 @@ def test_hybrid_correction_flips_the_offset_after_an_overshoot(geometry):
 
 
 def test_hybrid_falls_back_to_search_when_back_on_the_surface(geometry):
-    """INSERT that finds the tip on the surface for fallback_s goes back to SEARCH; a tip
-    that dipped into the hole on the rim (an edge caught) goes to INSERT."""
-    policy = make_policy("hybrid", geometry)
+    """Opt-in: INSERT that finds the tip on the surface for fallback_s goes back to SEARCH; a
+    tip that dipped into the hole on the rim (an edge caught) goes to INSERT."""
+    policy = make_policy("hybrid", geometry, caught_depth_m=5e-5, fallback_s=0.3)
     below = _observation(geometry, (0.0, 0.0, -0.01), t=0.0)
     policy.reset(below)
     assert policy.phase is HybridPhase.INSERT

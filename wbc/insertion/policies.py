@@ -263,9 +263,9 @@ class HybridPolicy(Policy):
         search_amplitude_m: float | None = None,
         search_frequencies_hz: tuple[float, float] = (1.1, 1.7),
         max_offset_m: float = 0.008,
-        caught_depth_m: float = 5e-5,
+        caught_depth_m: float | None = None,
         caught_lateral_m: float = 6e-4,
-        fallback_s: float = 0.3,
+        fallback_s: float | None = None,
         search_gain: float = 0.35,
         flip_fraction: float = 0.8,
         flip_error_m: float | None = None,
@@ -296,9 +296,10 @@ class HybridPolicy(Policy):
         self.correction_gain = float(correction_gain)
         self.correction_speed_m_s = float(correction_speed_m_s)
         self.max_offset_m = float(max_offset_m)  # friction lag at 1000 N/m: up to ~10 mm
-        self.caught_depth_m = float(caught_depth_m)
+        # opt-in (off by default: 1 mm below 8/10 with, 10/10 without; 0.5 mm no better)
+        self.caught_depth_m = np.inf if caught_depth_m is None else float(caught_depth_m)
         self.caught_lateral_m = float(caught_lateral_m)
-        self.fallback_s = float(fallback_s)
+        self.fallback_s = np.inf if fallback_s is None else float(fallback_s)
         self.search_gain = float(search_gain)
         self.flip_fraction = float(flip_fraction)
         self.flip_error_m = geometry.gap if flip_error_m is None else float(flip_error_m)
@@ -414,7 +415,7 @@ class HybridPolicy(Policy):
                 return self._search(obs)
         if self.phase is HybridPhase.INSERT:
             # not really in (the tip is back on the surface for a while): search again
-            out = obs.position[2] > g.surface_z - self.caught_depth_m
+            out = obs.position[2] > g.surface_z - min(self.caught_depth_m, 5e-5)
             self.out_since = (self.out_since or obs.t) if out else None
             if self.out_since is not None and obs.t - self.out_since >= self.fallback_s:
                 self.out_since = None
