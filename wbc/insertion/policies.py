@@ -217,7 +217,10 @@ class HybridPolicy(Policy):
       On the way the lateral and rotation set points are corrected at 10 Hz,
       ``offset += correction_gain (goal − measured)`` (clipped): the joint friction of a
       steady descent is constant, so the correction converges before the surface and the
-      peg usually enters without touching the rim.
+      peg usually enters without touching the rim. An axis that overshot the hole axis
+      while stuck (error against the offset, beyond ``flip_error_m``) flips its offset to
+      ``-flip_fraction`` times itself: the joint friction now acts the other way, so the
+      integral would otherwise need ~2x the friction lag of slow 10 Hz steps to come back.
     * SEARCH (landed on the rim: ``−f_z > contact_force_n``): the hole axis (world z, the
       hole's axis) is force controlled at ``push_force_n`` down; laterally the set-point
       correction continues plus a Lissajous search of amplitude ``search_amplitude_m``.
@@ -235,6 +238,14 @@ class HybridPolicy(Policy):
         contact_force_n: measured downward force [N] that signals a landing on the rim.
         search_amplitude_m: Lissajous amplitude [m] (default: the per-side clearance, ≥ 0.3 mm).
         inside_stiffness: lateral stiffness in the hole [N/m].
+        max_offset_m: clip of the lateral set-point correction [m] (12 mm measured worse: more
+            wind-up on the rim).
+        search_gain: set-point correction per step on the rim [-].
+        flip_fraction, flip_error_m: the overshoot flip above (0 disables it; default error:
+            the per-side clearance).
+        caught_depth_m, fallback_s: opt-in: on the rim, a tip dipped this far [m] below the
+            surface near the axis counts as entered; in INSERT, a tip back on the surface for
+            ``fallback_s`` [s] returns to SEARCH (measured no better, so off by default).
     """
 
     name = "hybrid"
