@@ -115,7 +115,7 @@ class ProxsuiteSolver(QpSolver):
         *,
         eps_abs: float = 1e-8,
         eps_rel: float = 1e-10,
-        max_iter: int = 200,
+        max_iter: int = 1000,
         max_iter_in: int = 100,
         tolerance: float = 1e-6,
     ):
