@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from wbc.control import as_gain
+from wbc.control import PD, as_gain
 from wbc.errors import InvalidInput
 
 __all__ = ["LqrController"]
@@ -22,7 +22,7 @@ _A = np.array([[0.0, 1.0], [0.0, 0.0]])
 _B = np.array([[0.0], [1.0]])
 
 
-class LqrController:
+class LqrController(PD):
     """``a* = ff + k_p e + k_d ė`` with ``(k_p, k_d)`` from an LQR per axis.
 
     Args:
@@ -40,21 +40,11 @@ class LqrController:
         r = as_gain(effort_weight, dim, "effort_weight")
         if np.any(q_e <= 0) or np.any(r <= 0):
             raise InvalidInput(f"error_weight and effort_weight must be > 0, got {q_e} and {r}")
-        self.dim = dim
-        self.kp = np.empty(dim)
-        self.kd = np.empty(dim)
+        kp, kd = np.empty(dim), np.empty(dim)
         for i in range(dim):  # once, at construction (not in the tick)
             K, _, _ = control.lqr(_A, _B, np.diag([q_e[i], q_v[i]]), np.array([[r[i]]]))
-            self.kp[i], self.kd[i] = K[0, 0], K[0, 1]
-
-    def reset(self) -> None:
-        return None
-
-    def __call__(self, t, error, error_rate, feedforward=None):
-        out = self.kp * error + self.kd * error_rate
-        if feedforward is not None:
-            out += feedforward
-        return out
+            kp[i], kd[i] = K[0, 0], K[0, 1]
+        super().__init__(kp, kd, dim=dim)  # the law itself is the PD's
 
     def __repr__(self) -> str:
         return f"LqrController(kp={self.kp}, kd={self.kd})"

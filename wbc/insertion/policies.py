@@ -26,6 +26,7 @@ pointing down.
 from __future__ import annotations
 
 import enum
+from abc import ABC, abstractmethod
 from dataclasses import dataclass
 
 import numpy as np
@@ -81,7 +82,7 @@ class HoleGeometry:
         return self.hole_half - self.peg_half
 
 
-class Policy:
+class Policy(ABC):
     """Base: ``reset(obs)`` at the episode start, ``__call__(obs) -> Command`` every 100 ms."""
 
     name = "policy"
@@ -89,11 +90,12 @@ class Policy:
     def __init__(self, geometry: HoleGeometry):
         self.geometry = geometry
 
-    def reset(self, obs: Observation) -> None:
-        """Start an episode from ``obs``."""
+    def reset(self, obs: Observation) -> None:  # noqa: B027 - optional hook, no-op by default
+        """Start an episode from ``obs`` (policies with state override it)."""
 
+    @abstractmethod
     def __call__(self, obs: Observation) -> Command:
-        raise NotImplementedError
+        """The command (target pose, stiffness, force set points) for this 100 ms step."""
 
     @property
     def done(self) -> bool:
