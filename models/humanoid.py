@@ -60,7 +60,7 @@ from .assets import example_robot_data_dir
 from .scene import Scene
 from .table import TABLE_COLLISION_BIT, add_table
 
-__all__ = ["build_humanoid", "ROBOT_NAMES", "SIDES", "FLOOR_COLLISION_BIT"]
+__all__ = ["build_humanoid", "foot_contacts", "ROBOT_NAMES", "SIDES", "FLOOR_COLLISION_BIT"]
 
 #: left/right prefixes of frames, sites and roles
 SIDES = ("left", "right")
@@ -397,3 +397,21 @@ def build_humanoid(
         objects=objects,
         params=params,
     )
+
+
+def foot_contacts(scene: Scene, **options) -> list:
+    """The two soles as :class:`~wbc.contacts.SurfaceContact` s named ``left_foot`` and
+    ``right_foot``, sized from the scene; ``options`` go to SurfaceContact (``model``, ``mu``,
+    ``min_normal_force``, ...)."""
+    from wbc.contacts import SurfaceContact
+
+    return [
+        SurfaceContact(
+            f"{side}_foot",
+            scene.frames[f"{side}_foot"],
+            half_length=scene.params["foot_half_length_m"],
+            half_width=scene.params["foot_half_width_m"],
+            **options,
+        )
+        for side in ("left", "right")
+    ]

@@ -5,7 +5,8 @@ import pinocchio as pin
 import pytest
 from core_models import humanoid_scene, panda, panda_q
 
-from wbc import PointContact, SurfaceContact, SurfaceModel, WholeBodyController
+from wbc import PointContact, SurfaceModel, WholeBodyController
+from wbc.models.humanoid import foot_contacts
 from wbc.tasks import ComTask, FrameTask, PostureTask
 
 
@@ -13,20 +14,8 @@ def _standing_controller(model: SurfaceModel):
     scene = humanoid_scene()
     robot = scene.robot
     ctrl = WholeBodyController(robot)
-    hl = scene.params["foot_half_length_m"]
-    hw = scene.params["foot_half_width_m"]
-    for side in ("left", "right"):
-        ctrl.add_contact(
-            SurfaceContact(
-                f"{side}_foot",
-                scene.frames[f"{side}_foot"],
-                half_length=hl,
-                half_width=hw,
-                model=model,
-                mu=0.7,
-                min_normal_force=1.0,
-            )
-        )
+    for contact in foot_contacts(scene, model=model, mu=0.7, min_normal_force=1.0):
+        ctrl.add_contact(contact)
     com = ComTask(kp=50.0)
     ctrl.add_task(com)
     post = PostureTask("posture", robot, kp=20.0, weight=1e-2)

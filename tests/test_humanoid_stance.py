@@ -3,7 +3,8 @@
 import numpy as np
 from core_models import humanoid_scene
 
-from wbc import SurfaceContact, WholeBodyController
+from wbc import WholeBodyController
+from wbc.models.humanoid import foot_contacts
 from wbc.plant import MujocoPlant
 from wbc.tasks import ComTask, PostureTask
 
@@ -11,17 +12,8 @@ from wbc.tasks import ComTask, PostureTask
 def _stance(scene, dt):
     robot = scene.robot
     ctrl = WholeBodyController(robot, dt=dt)
-    for side in ("left", "right"):
-        ctrl.add_contact(
-            SurfaceContact(
-                f"{side}_foot",
-                scene.frames[f"{side}_foot"],
-                half_length=scene.params["foot_half_length_m"],
-                half_width=scene.params["foot_half_width_m"],
-                mu=0.7,
-                min_normal_force=0.5,
-            )
-        )
+    for contact in foot_contacts(scene, mu=0.7, min_normal_force=0.5):
+        ctrl.add_contact(contact)
     com = ComTask(kp=40.0)
     ctrl.add_task(com, level=1)
     ctrl.add_task(PostureTask("posture", robot, kp=40.0), level=2)

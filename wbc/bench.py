@@ -46,7 +46,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from .contacts import PointContact, SurfaceContact, SurfaceModel
+from .contacts import PointContact, SurfaceModel
 from .controller import WholeBodyController
 from .errors import InvalidInput
 from .robot import RobotModel
@@ -266,24 +266,15 @@ def _trifinger() -> BenchCase:
 
 
 def _humanoid(levels: int) -> BenchCase:
-    from wbc.models.humanoid import build_humanoid
+    from wbc.models.humanoid import build_humanoid, foot_contacts
     from wbc.tasks import ComTask, FrameTask, PostureTask
 
     scene = build_humanoid(table=False)
     robot = scene.robot
     q0 = np.asarray(scene.params["q_stand"], dtype=float).copy()
     ctrl = WholeBodyController(robot, dt=DT_S)
-    for side in ("left", "right"):
-        ctrl.add_contact(
-            SurfaceContact(
-                f"{side}_foot",
-                scene.frames[f"{side}_foot"],
-                half_length=scene.params["foot_half_length_m"],
-                half_width=scene.params["foot_half_width_m"],
-                model=SurfaceModel.CORNERS,
-                mu=0.7,
-            )
-        )
+    for contact in foot_contacts(scene, model=SurfaceModel.CORNERS, mu=0.7):
+        ctrl.add_contact(contact)
     actuated = robot.joint_names[1:] if robot.floating_base else robot.joint_names
     q_stand = {j: float(q0[robot.q_index(j)]) for j in actuated}
     com = ComTask("com", kp=100.0, weight=10.0)
