@@ -10,7 +10,7 @@ limits, and one position task per fingertip (``FrameTask.position``). In contact
   :class:`~wbc.tasks.ObjectWrenchTask` asks ``−G λ = w*`` with the object-level command
 
   .. math:: w^* = \\begin{bmatrix} m (a^* + g e_z) \\\\ I α^* \\end{bmatrix},\\quad
-     a^* = a_{ref} + K_p e_p + K_d ė_p + K_i ∫ e_p,\\quad α^* = K_R e_R + K_ω ė_R
+     a^* = a_{ref} + K_p e_p + K_d ė_p + K_i ∫ e_p,\\quad α^* = K_R e_R + K_ω ė_R + K_{Ri} ∫ e_R
 
   (``e_R`` the axis-angle orientation error), and a :class:`~wbc.tasks.SqueezeForceTask`
   sets the internal forces to ``squeeze_force_N`` per contact. The fingertip tasks keep the
@@ -86,6 +86,8 @@ class Gains:
     object_integral_limit_ms: float = 0.01  #: bound of the error integral [m·s]
     rotation_kp: float = 500.0  #: object orientation [1/s²]
     rotation_kd: float = 40.0  #: [1/s]
+    rotation_ki: float = 0.0  #: orientation error integral [1/s³] (level 4: see level4())
+    rotation_integral_limit_rads: float = 0.05  #: bound of its integral [rad·s]
     min_normal_force_N: float = 0.3
     max_normal_force_N: float = 6.0
     squeeze_force_N: float = 1.5
@@ -104,6 +106,20 @@ class Gains:
     object_speed_mps: float = 0.15  #: speed of the object reference trajectory
     tip_speed_mps: float = 0.4  #: speed of the free fingertip trajectories
     rotation_speed_radps: float = 1.5  #: speed of the orientation reference
+
+    @classmethod
+    def level4(cls) -> Gains:
+        """The defaults for level 4 (position and orientation goals).
+
+        A held, turned cube sits still with a steady error of 1-2 cm and 15-20° under the
+        level 1-3 gains: the plant needs ~0.2 N and ~0.01 N·m more than the QP's model of the
+        grasp says (measured on L4 goal 0: the commanded wrench is realised by the QP's
+        forces, the object does not move). So level 4 integrates the orientation error too
+        and lets both integrals grow 10 times larger.
+        """
+        return cls(
+            rotation_ki=1000.0, rotation_integral_limit_rads=0.2, object_integral_limit_ms=0.1
+        )
 
     def replace(self, **changes: float) -> Gains:
         """A copy with some values changed (unknown names raise, listing the valid ones)."""
@@ -272,6 +288,7 @@ class TriFingerController:
             integral_limit=g.object_integral_limit_ms,
         )
         self.sp_integral = ClippedIntegral(3, g.sp_integral_limit_ms)
+        self.rotation_integral = ClippedIntegral(3, g.rotation_integral_limit_rads)
         #: the last commanded object wrench [N; N·m] (world, about the object centre)
         self.wrench_command = np.zeros(6)
         self._set_tip_gains(g.tip_kp, g.tip_kd)
@@ -319,6 +336,7 @@ class TriFingerController:
             self.wbc.add_task(task, level=1)
         self.object_pid.reset()
         self.sp_integral.reset()
+        self.rotation_integral.reset()
         if self.mode is GraspMode.QP:
             self._set_tip_gains(g.hold_kp, g.hold_kd)
         else:
@@ -372,6 +390,8 @@ class TriFingerController:
         alpha = g.rotation_kp * e_r + g.rotation_kd * (
             reference.angular_velocity - estimate.angular_velocity
         )
+        if g.rotation_ki > 0.0:
+            alpha += g.rotation_ki * self.rotation_integral.update(t, e_r)
         wrench = np.empty(6)
         wrench[:3] = self.object_mass * acc
         wrench[2] += self.object_mass * GRAVITY_MPS2

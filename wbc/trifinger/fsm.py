@@ -33,7 +33,7 @@ from wbc.fsm import State, StateMachine
 from wbc.models.trifinger import HOME_CONFIGURATION
 
 from .benchmark import Pose
-from .controller import GraspMode, TriFingerController
+from .controller import Gains, GraspMode, TriFingerController
 from .estimator import ObjectEstimator
 from .grasp import GraspPlan, plan_grasp
 from .primitives import MinJerk, PoseReference, Primitive, decompose_rotation
@@ -80,7 +80,7 @@ class TriFingerSystem:
         goal: the goal pose.
         level: benchmark level (level 4 uses the rotation decomposition).
         mode: :class:`GraspMode`.
-        gains: controller gains.
+        gains: controller gains (default :class:`Gains`, at level 4 :meth:`Gains.level4`).
         filter_gain: the estimator's camera filter gain (1 for an ideal camera).
         drop_time_s: lost contact for this long in Goal = a dropped object [s].
     """
@@ -109,6 +109,8 @@ class TriFingerSystem:
         self.level = int(level)
         self.goal = goal
         self.goal_rotation = _quat_to_rotation(goal.quaternion)
+        if gains is None and self.level == 4:
+            gains = Gains.level4()
         self.ctrl = TriFingerController(scene, mode, gains, dt=dt)
         self.gains = self.ctrl.gains
         self.estimator = ObjectEstimator(filter_gain)
