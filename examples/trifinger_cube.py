@@ -23,7 +23,7 @@ import numpy as np
 from wbc.trifinger.benchmark import LEVELS, PUBLISHED_COST, TARGET_COST, goal_set
 from wbc.trifinger.controller import GraspMode
 from wbc.trifinger.episode import EpisodeConfig, make_scene, run_episode
-from wbc.trifinger.fsm import STATES
+from wbc.trifinger.fsm import ROTATION_STRATEGIES, STATES
 
 
 def _progress(items, label: str):
@@ -107,9 +107,10 @@ def main(argv: list[str] | None = None) -> int:
     cam.add_argument("--ideal-camera", action="store_true", help="true pose every tick (default)")
     parser.add_argument(
         "--l4-strategy",
-        default="direct",
-        choices=["direct", "decompose"],
-        help="level 4: one grasp (at most 1.8 rad) or flips / yaw steps with re-grasps",
+        default="regrasp",
+        choices=list(ROTATION_STRATEGIES),
+        help="level 4: regrasp (one or two in-hand turns, put down in between; default), "
+        "direct (one grasp, at most 1.8 rad) or decompose (flips / yaw steps with re-grasps)",
     )
     parser.add_argument("--json", type=Path)
     parser.add_argument("--plots", type=Path)

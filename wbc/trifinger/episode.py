@@ -60,7 +60,7 @@ class EpisodeConfig:
         hold_cost: cost threshold of "held" (default: the level's target cost).
         seed: seed of the camera noise.
         record: keep per-tick arrays (cost, states, forces).
-        rotation_strategy: level 4, ``"direct"`` or ``"decompose"`` (see
+        rotation_strategy: level 4, ``"regrasp"``, ``"direct"`` or ``"decompose"`` (see
             :data:`~wbc.trifinger.fsm.ROTATION_STRATEGIES`); max_in_hand_rad: the largest
             turn of the direct strategy [rad].
     """
@@ -75,7 +75,7 @@ class EpisodeConfig:
     hold_cost: float | None = None
     seed: int = 0
     record: bool = True
-    rotation_strategy: str = "direct"
+    rotation_strategy: str = "regrasp"
     max_in_hand_rad: float = 1.8
 
 

@@ -11,13 +11,17 @@
 * **Place** (between the primitives of a rotation decomposition): the object goes down to the
   table, the fingers let go, and the machine starts over at Reset for the next primitive.
 
-Level 4 (``rotation_strategy``): ``"direct"`` turns the object in one grasp along the geodesic
-to the goal orientation, by at most ``max_in_hand_rad``; ``"decompose"`` runs the primitive
+Level 4 (``rotation_strategy``): ``"regrasp"`` (the default) turns the object in one grasp
+along the geodesic when that turn is at most ``max_in_hand_rad``; a larger rotation goes through
+one face-up intermediate orientation (:func:`~wbc.trifinger.primitives.regrasp_rotation`): a
+first grasp lifts the object just clear of the table, turns it there, puts it down (Place) and
+lets go; the second grasp carries it to the goal pose (each turn at most ~100°). ``"direct"``
+is one grasp only, turning by at most ``max_in_hand_rad``. ``"decompose"`` runs the primitive
 rotations of :func:`~wbc.trifinger.primitives.decompose_rotation` (flips about a horizontal
 axis held by the two fingers on the faces it passes through, let go as soon as the turn is
-within 0.1 rad; yaw steps put down with Place), re-grasping in between. In the MuJoCo plant
+within 0.1 rad; yaw steps put down with Place), re-grasping in between; in the MuJoCo plant
 the flips overshoot (the object turns ahead of its reference on the two-finger hinge) and the
-cube often tumbles when let go, so ``"direct"`` is the default.
+cube often tumbles when let go.
 
 Timeouts of every state, a dropped object (the fingertip sensors lose the object for
 ``drop_time_s``) or a lost grasp go back to Reset, which re-plans from the object's pose.
@@ -36,14 +40,16 @@ from .benchmark import Pose
 from .controller import Gains, GraspMode, TriFingerController
 from .estimator import ObjectEstimator
 from .grasp import GraspPlan, plan_grasp
-from .primitives import MinJerk, PoseReference, Primitive, decompose_rotation
+from .primitives import MinJerk, PoseReference, Primitive, decompose_rotation, regrasp_rotation
 
 __all__ = ["TriFingerSystem", "STATES", "ROTATION_STRATEGIES"]
 
 STATES = ("reset", "align", "lower", "into", "goal", "place")
-#: level 4: "direct" (one grasp, at most max_in_hand_rad along the geodesic) or "decompose"
-#: (flips and yaw steps of at most 90 deg with re-grasps, :func:`decompose_rotation`)
-ROTATION_STRATEGIES = ("direct", "decompose")
+#: level 4: "regrasp" (one or two in-hand turns through a face-up intermediate, put down in
+#: between, :func:`regrasp_rotation`), "direct" (one grasp, at most max_in_hand_rad along the
+#: geodesic) or "decompose" (flips and yaw steps of at most 90 deg with re-grasps,
+#: :func:`decompose_rotation`)
+ROTATION_STRATEGIES = ("regrasp", "direct", "decompose")
 _CLEARANCE_M = 0.025  # pre-grasp distance of the tip surface from the face [m]
 _ABOVE_M = 0.03  # height of the align points above the object's top [m]
 _PRESS_M = 0.02  # how far inside the face the Into targets go at most [m]
@@ -52,7 +58,9 @@ _LOST_M = 0.03  # camera object this far from the fingertips' centre: lost [m]
 _LIFT_M = 0.015  # the object travels this much above the higher of start and goal [m]
 _RETREAT_M = 0.03  # Reset from a grasp: the tips first move this far off the faces [m]
 _FLIP_CLEARANCE_M = 0.006  # the turning edges of a flip clear the table by this [m]
-_TURN_DONE_RAD = 0.1  # a placed primitive's orientation reached within this angle [rad]  # the object travels this much above the higher of start and goal [m]
+_TURN_DONE_RAD = 0.1  # a placed primitive's orientation reached within this angle [rad]
+_REGRASP_DONE_RAD = 0.05  # a regrasp turn is put down once within this angle [rad]
+_TURN_CLEARANCE_M = 0.008  # a regrasp turn: the object's corners clear the table by this [m]
 
 
 def level_rotation(rotation: np.ndarray) -> np.ndarray:
@@ -96,7 +104,7 @@ class TriFingerSystem:
         filter_gain: float = 1.0,
         drop_time_s: float = 0.2,
         dt: float = 0.001,
-        rotation_strategy: str = "direct",
+        rotation_strategy: str = "regrasp",
         max_in_hand_rad: float = 1.8,
     ):
         if rotation_strategy not in ROTATION_STRATEGIES:
@@ -198,12 +206,25 @@ class TriFingerSystem:
             )
         elif self.level == 4:
             # one grasp: along the geodesic to the goal orientation, at most max_in_hand_rad
-            turn = pin.log3(self.goal_rotation @ est.rotation.T)
+            self.primitives = []
+            start = est.rotation
+            if self.rotation_strategy == "regrasp":
+                mid, _, _ = regrasp_rotation(
+                    start, self.goal_rotation, max_turn_rad=self.max_in_hand_rad
+                )
+                if mid is not None:
+                    # turn just clear of the table where it is, put it down face-up, let go
+                    z = float(np.linalg.norm(self.ctrl.object_half_sizes)) + _TURN_CLEARANCE_M
+                    self.primitives.append(
+                        Primitive("turn", np.array([np.nan, np.nan, z]), mid, None, True)
+                    )
+                    start = mid
+            turn = pin.log3(self.goal_rotation @ start.T)
             angle = float(np.linalg.norm(turn))
             rotation = self.goal_rotation
             if angle > self.max_in_hand_rad:
-                rotation = pin.exp3(turn * (self.max_in_hand_rad / angle)) @ est.rotation
-            self.primitives = [Primitive("goal", self.goal.position, rotation, None, False)]
+                rotation = pin.exp3(turn * (self.max_in_hand_rad / angle)) @ start
+            self.primitives.append(Primitive("goal", self.goal.position, rotation, None, False))
         else:
             self.primitives = [Primitive("goal", self.goal.position, est.rotation, None, False)]
 
@@ -212,6 +233,8 @@ class TriFingerSystem:
         held = list(self.ctrl.fingers)
         if held:
             self.ctrl.release()
+        elif self.level == 4 and self.plan is not None and self._near_object():
+            held = list(self.plan.fingers)  # a failed Into: off the faces first, too
         self.estimator.set_grasp((), self.tips, self.t)
         self._home_pending = False
         if held and self.plan is not None:
@@ -225,6 +248,13 @@ class TriFingerSystem:
             return
         up = self.home_tips.copy()
         self._traj = MinJerk.with_speed(self.tips, up, self.t, self.gains.tip_speed_mps, 0.4)
+
+    def _near_object(self) -> bool:
+        """A finger of the plan is within 2 cm of the object's bounding sphere."""
+        est = self.estimator.estimate
+        reach = float(np.linalg.norm(self.ctrl.object_half_sizes)) + self.ctrl.tip_radius + 0.02
+        d = np.linalg.norm(self.tips[list(self.plan.fingers)] - est.position, axis=1)
+        return bool(np.any(d < reach))
 
     def _reset_done(self, _ctx=None) -> bool:
         if self._home_pending and self._traj_done():
@@ -358,7 +388,10 @@ class TriFingerSystem:
             return False
         est = self.estimator.estimate
         err = np.linalg.norm(pin.log3(prim.rotation @ est.rotation.T))
-        if err < _TURN_DONE_RAD:
+        if prim.kind == "turn":  # a regrasp turn: the whole reference, then within 0.05 rad
+            if self._ref.done(self.t) and err < _REGRASP_DONE_RAD:
+                return True
+        elif err < _TURN_DONE_RAD:
             return True
         return self.fsm.time_in_state(self.t) > self._ref.duration + 2.0
 

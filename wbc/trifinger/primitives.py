@@ -6,6 +6,9 @@
 * :func:`decompose_rotation`: a large rotation as a sequence of primitive rotations of at most
   90° about one axis each: flips about horizontal cube axes to bring the right face up, yaw
   steps about the vertical, and a final small tilt to the goal.
+* :func:`regrasp_rotation`: a large rotation as two in-hand turns through one face-up
+  intermediate orientation (the object is put down on the table there and grasped again),
+  the intermediate chosen to make the larger of the two turns as small as possible.
 """
 
 from __future__ import annotations
@@ -15,7 +18,16 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-__all__ = ["MinJerk", "PoseReference", "ObjectReference", "Primitive", "decompose_rotation"]
+__all__ = [
+    "MinJerk",
+    "PoseReference",
+    "ObjectReference",
+    "Primitive",
+    "decompose_rotation",
+    "face_up_rotations",
+    "regrasp_rotation",
+    "rotation_angles",
+]
 
 
 def _min_jerk(tau: float) -> tuple[float, float, float]:
@@ -205,3 +217,61 @@ def decompose_rotation(
             )
     del table_height_m
     return out
+
+
+def rotation_angles(rotation: np.ndarray, rotations: np.ndarray) -> np.ndarray:
+    """Angles [rad] of the rotations from ``rotation`` (3, 3) to each of ``rotations`` (n, 3, 3)."""
+    traces = np.einsum("ij,nij->n", np.asarray(rotation, dtype=float), rotations)
+    return np.arccos(np.clip(0.5 * (traces - 1.0), -1.0, 1.0))
+
+
+def face_up_rotations(n_yaw: int = 72) -> np.ndarray:
+    """The orientations (6·n_yaw, 3, 3) that rest on a face: each of the 6 faces up, at
+    ``n_yaw`` yaw angles evenly spaced over a full turn."""
+    z = np.array([0.0, 0.0, 1.0])
+    bases = []
+    for k in range(3):
+        for sign in (1.0, -1.0):
+            up = np.zeros(3)
+            up[k] = sign  # this object axis points up
+            axis = np.cross(up, z)
+            if np.linalg.norm(axis) < 1e-9:
+                bases.append(np.eye(3) if sign > 0 else _rot([1.0, 0.0, 0.0], np.pi))
+            else:
+                bases.append(_rot(axis / np.linalg.norm(axis), np.pi / 2))
+    yaws = np.stack([_rot(z, a) for a in np.linspace(0.0, 2.0 * np.pi, n_yaw, endpoint=False)])
+    return np.einsum("yij,bjk->byik", yaws, np.stack(bases)).reshape(-1, 3, 3)
+
+
+def regrasp_rotation(
+    rotation_start: np.ndarray,
+    rotation_goal: np.ndarray,
+    *,
+    max_turn_rad: float = 1.75,
+    n_yaw: int = 72,
+) -> tuple[np.ndarray | None, float, float]:
+    """The face-up intermediate orientation of a two-turn rotation.
+
+    If the direct turn is at most ``max_turn_rad``, no intermediate is needed. Otherwise the
+    intermediate minimises the larger of the two turns (start → intermediate in one grasp,
+    put down, intermediate → goal in the next; ties broken by their sum).
+
+    Args:
+        rotation_start: (3, 3) the object's orientation now.
+        rotation_goal: (3, 3) the goal orientation.
+        max_turn_rad: the largest turn of one grasp [rad].
+        n_yaw: yaw samples of the face-up orientations (:func:`face_up_rotations`).
+
+    Returns:
+        (intermediate (3, 3) or None, first turn [rad], second turn [rad]).
+    """
+    start = np.asarray(rotation_start, dtype=float)
+    goal = np.asarray(rotation_goal, dtype=float)
+    direct = float(rotation_angles(start, goal[None])[0])
+    if direct <= max_turn_rad:
+        return None, direct, 0.0
+    mids = face_up_rotations(n_yaw)
+    first = rotation_angles(start, mids)
+    second = rotation_angles(goal, mids)
+    k = int(np.argmin(np.maximum(first, second) + 1e-3 * (first + second)))
+    return mids[k], float(first[k]), float(second[k])
