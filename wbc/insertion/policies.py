@@ -258,24 +258,33 @@ class HybridPolicy(Policy):
         *,
         clear_height_m: float = 0.012,
         transfer_speed_m_s: float = 0.3,
-        descend_speed_m_s: float = 0.15,
-        hold_height_m: float = 0.0015,
+        transfer_decel_m_s2: float = 2.0,
+        transfer_lead_m: float = 0.006,
+        descend_speed_m_s: float = 0.25,
+        descend_decel_m_s2: float = 1.5,
+        slow_height_m: float = 0.015,
+        contact_speed_m_s: float = 0.04,
+        hold_height_m: float = 0.0025,
+        hover_lead_m: float = 0.001,
+        max_hold_s: float = 0.4,
+        soft_speed_m_s: float = 0.01,
+        soft_lead_m: float = 0.006,
         z_friction_offset_m: float = 0.003,
-        settle_speed_m_s: float = 0.01,
-        max_hold_s: float = 0.6,
-        contact_speed_m_s: float = 0.02,
-        max_lead_m: float = 0.008,
+        max_lead_m: float = 0.012,
+        descend_gain: float = 0.6,
+        predict_s: float = 0.1,
+        align_fraction: float = 0.8,
         correction_gain: float = 0.35,
-        correction_speed_m_s: float = 0.02,
+        correction_speed_m_s: float = 0.06,
         push_force_n: float = 3.0,
         push_damping: float = 150.0,
         contact_force_n: float = 3.5,
-        insert_force_n: float = 8.0,
+        insert_force_n: float = 12.0,
         insert_damping: float = 60.0,
         inside_stiffness: float = 150.0,
         search_amplitude_m: float | None = None,
         search_frequencies_hz: tuple[float, float] = (1.1, 1.7),
-        max_offset_m: float = 0.008,
+        max_offset_m: float = 0.015,
         caught_depth_m: float | None = None,
         caught_lateral_m: float = 6e-4,
         fallback_s: float | None = None,
@@ -296,13 +305,22 @@ class HybridPolicy(Policy):
                 raise InvalidInput(f"{name} must be > 0, got {value}")
         self.clear_height_m = float(clear_height_m)
         self.transfer_step_m = float(transfer_speed_m_s) * 0.1
+        self.transfer_speed_m_s = float(transfer_speed_m_s)
+        self.transfer_decel_m_s2 = float(transfer_decel_m_s2)
+        self.transfer_lead_m = float(transfer_lead_m)
         self.descend_speed_m_s = float(descend_speed_m_s)
+        self.descend_decel_m_s2 = float(descend_decel_m_s2)
+        self.slow_height_m = float(slow_height_m)
         self.hold_height_m = float(hold_height_m)
-        self.z_friction_offset_m = float(z_friction_offset_m)
-        self.settle_speed_m_s = float(settle_speed_m_s)
+        self.hover_lead_m = float(hover_lead_m)
         self.max_hold_s = float(max_hold_s)
-        # aligned: every corner of the peg within ~40 % of the per-side clearance
-        self.align_tol_m = max(0.4 * geometry.gap, 1e-4)
+        self.soft_speed_m_s = float(soft_speed_m_s)
+        self.soft_lead_m = float(soft_lead_m)
+        self.z_friction_offset_m = float(z_friction_offset_m)
+        self.descend_gain = float(descend_gain)
+        self.predict_s = float(predict_s)
+        # aligned: the predicted tip within ``align_fraction`` of the per-side clearance
+        self.align_tol_m = max(align_fraction * geometry.gap, 1e-4)
         self.align_tol_rad = 0.4 * geometry.gap / geometry.peg_half
         self.contact_speed_m_s = float(contact_speed_m_s)
         self.max_lead_m = float(max_lead_m)
@@ -356,15 +374,15 @@ class HybridPolicy(Policy):
         self.target_rotation = obs.rotation.copy()
         self.offset_xy = np.zeros(2)  # lateral set-point correction [m]
         self.offset_rad = np.zeros(3)  # rotation set-point correction (world axis-angle)
-        # height set-point correction while holding [m]; starts at the typical z friction
-        # offset at 1000 N/m (the tip stops ~4-5 mm above a target approached from above)
-        self.offset_z = -self.z_friction_offset_m
         self.out_since = None  # INSERT: since when the tip is back above the surface [s]
         self.released = False  # DESCEND: aligned, going down through the entrance
         self.hold_start = None
+        self.timed_out = False  # DESCEND: released without alignment after ``max_hold_s``
         height = obs.position[2] - g.surface_z
         lateral = float(np.max(np.abs(obs.position[:2] - g.hole_position[:2])))
         self.transfer_z = max(obs.position[2], g.surface_z + self.clear_height_m)
+        away = g.hole_position[:2] - obs.position[:2]
+        self.travel_direction = away / max(float(np.linalg.norm(away)), 1e-9)
         if self._entered(obs):
             self._set_phase(HybridPhase.INSERT, obs)
         elif lateral < 0.006 and height > 0.0:
@@ -408,11 +426,18 @@ class HybridPolicy(Policy):
             if height >= 0.6 * self.clear_height_m:
                 self._set_phase(HybridPhase.TRANSFER, obs)
         if self.phase is HybridPhase.TRANSFER:
-            above = np.r_[g.hole_position[:2], self.transfer_z]
-            self.target_position = _toward(self.target_position, above, self.transfer_step_m)
+            # aim past the hole by the expected friction lag along the way of travel (the
+            # peg stops short of a target it approaches), braking at ``transfer_decel_m_s2``
+            lead = self.transfer_lead_m * self.travel_direction
+            above = np.r_[g.hole_position[:2] + lead, self.transfer_z]
+            remaining = float(np.linalg.norm(above - self.target_position))
+            speed = min(
+                self.transfer_speed_m_s, np.sqrt(2.0 * self.transfer_decel_m_s2 * remaining)
+            )
+            self.target_position = _toward(self.target_position, above, 0.1 * speed + 1e-4)
             self.target_rotation = g.goal.rotation.copy()
-            arrived = np.linalg.norm(self.target_position - above) < 1e-9
-            if arrived and np.linalg.norm(obs.position[:2] - above[:2]) < 0.01:
+            if np.linalg.norm(self.target_position - above) < 1e-9:
+                self.offset_xy = lead.copy()
                 self._set_phase(HybridPhase.DESCEND, obs)
         if self.phase is HybridPhase.DESCEND:
             if self._entered(obs):
@@ -439,41 +464,58 @@ class HybridPolicy(Policy):
 
     def _descend(self, obs: Observation, height: float) -> Command:
         g = self.geometry
-        self._correct(obs)
-        if not self.released:
-            # hold ``hold_height_m`` above the surface (set point corrected in z too) until
-            # aligned within the clearance, then go down through the entrance
-            hold_z = g.surface_z + self.hold_height_m
-            close = abs(obs.position[2] - hold_z) < 0.005
-            if close and abs(obs.velocity[2]) < self.settle_speed_m_s:
-                self.offset_z = float(
-                    np.clip(
-                        self.offset_z + self.correction_gain * (hold_z - obs.position[2]),
-                        -self.max_offset_m,
-                        0.002,
-                    )
-                )
-            # the target comes down at ``descend_speed_m_s`` (no jump: less lateral swing)
-            z = max(hold_z + self.offset_z, self.target_position[2] - 0.1 * self.descend_speed_m_s)
-            lateral = np.max(np.abs(obs.position[:2] - g.hole_position[:2]))
+        self._correct_moving(obs)
+        # trapezoid: the target comes down at ``descend_speed_m_s`` and brakes at
+        # ``descend_decel_m_s2`` to ``contact_speed_m_s`` at ``slow_height_m`` above the surface
+        above_slow = self.target_position[2] - (g.surface_z + self.slow_height_m)
+        speed = np.clip(
+            np.sqrt(2.0 * self.descend_decel_m_s2 * max(above_slow, 0.0)),
+            self.contact_speed_m_s,
+            self.descend_speed_m_s,
+        )
+        z = self.target_position[2] - 0.1 * float(speed)
+        lead = self.max_lead_m
+        if self.timed_out:  # released unaligned: it lands on the rim, so softly
+            z = self.target_position[2] - 0.1 * self.soft_speed_m_s
+            lead = self.soft_lead_m
+        if height < self.slow_height_m:  # a landing on the rim pushes with at most K lead
+            z = max(z, obs.position[2] - lead)
+        # the gate looks one step ahead (at 40 mm/s the tip moves 4 mm per step)
+        if not self.released and height + 0.1 * min(obs.velocity[2], 0.0) < self.hold_height_m:
+            predicted = obs.position[:2] + self.predict_s * obs.velocity[:2]
+            lateral = np.max(np.abs(predicted - g.hole_position[:2]))
             tilt = np.linalg.norm(pin.log3(g.goal.rotation @ obs.rotation.T))
-            near = abs(obs.position[2] - hold_z) < 0.0015
-            if near and self.hold_start is None:
+            if self.hold_start is None:
                 self.hold_start = obs.t
             aligned = lateral < self.align_tol_m and tilt < self.align_tol_rad
-            waited = self.hold_start is not None and obs.t - self.hold_start > self.max_hold_s
-            if near and (aligned or waited):
+            self.timed_out = not aligned and obs.t - self.hold_start > self.max_hold_s
+            if aligned or self.timed_out:
                 self.released = True
-                z = obs.position[2] - self.contact_speed_m_s * 0.1
-        else:  # the target leads the tip by at most max_lead_m: a landing pushes <= K lead
-            z = max(
-                self.target_position[2] - self.contact_speed_m_s * 0.1,
-                obs.position[2] - self.max_lead_m,
-            )
+            else:  # hover: the z target stops where it is (never far below the tip)
+                z = max(self.target_position[2], obs.position[2] - self.hover_lead_m)
         self.target_position = np.r_[g.hole_position[:2] + self.offset_xy, z]
         self.target_rotation = self._aligned_rotation()
         target = pin.SE3(self.target_rotation, self.target_position.copy())
         return Command(target, _stiffness(STIFFNESS_MAX[0]))
+
+    def _correct_moving(self, obs: Observation) -> None:
+        """Set-point correction on the way down, every step: toward the hole axis from the
+        tip position predicted ``predict_s`` ahead (the joints of the descent keep moving, so
+        the friction acts the same way and the correction is nearly linear)."""
+        g = self.geometry
+        if np.linalg.norm(obs.velocity[:2]) > self.correction_speed_m_s:
+            return  # still on its way (after a transfer): no wind-up on a transient
+        predicted = obs.position[:2] + self.predict_s * obs.velocity[:2]
+        self.offset_xy = np.clip(
+            self.offset_xy + self.descend_gain * (g.hole_position[:2] - predicted),
+            -self.max_offset_m,
+            self.max_offset_m,
+        )
+        if np.linalg.norm(obs.velocity[3:]) < 0.05:
+            error = pin.log3(g.goal.rotation @ obs.rotation.T)
+            self.offset_rad = _clip_norm(
+                self.offset_rad + self.correction_gain * error, self.max_offset_rad
+            )
 
     def _force_command(self, stiffness: np.ndarray, push: float, damping: float) -> Command:
         self.target_position[2] = self.geometry.goal.translation[2]
