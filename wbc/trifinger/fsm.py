@@ -124,6 +124,8 @@ class TriFingerSystem:
         self.estimator = ObjectEstimator(filter_gain)
         self.drop_time_s = float(drop_time_s)
         self.release_flips = True
+        #: level 4 regrasp: choose the grasp faces for the start and the end of each turn
+        self.turn_aware_grasp = True
         model = scene.robot.model
         self._model, self._data = model, model.createData()
         self._tip_ids = [scene.robot.frame_id(f) for f in self.ctrl.frames]
@@ -236,7 +238,7 @@ class TriFingerSystem:
         elif self.level == 4 and self.plan is not None and self._near_object():
             held = list(self.plan.fingers)  # a failed Into: off the faces first, too
         self.estimator.set_grasp((), self.tips, self.t)
-        self._home_pending = False
+        self._home_pending = self._up_pending = False
         if held and self.plan is not None:
             # first away from the faces (moving up along them would drag the object)
             est = self.estimator.estimate
@@ -249,6 +251,10 @@ class TriFingerSystem:
         up = self.home_tips.copy()
         self._traj = MinJerk.with_speed(self.tips, up, self.t, self.gains.tip_speed_mps, 0.4)
 
+    def _turn_aware_grasp(self) -> bool:
+        """Level 4 in-hand turns (regrasp, direct): faces chosen for the start and the end."""
+        return self.level == 4 and self.rotation_strategy == "regrasp" and self.turn_aware_grasp
+
     def _near_object(self) -> bool:
         """A finger of the plan is within 2 cm of the object's bounding sphere."""
         est = self.estimator.estimate
@@ -259,6 +265,20 @@ class TriFingerSystem:
     def _reset_done(self, _ctx=None) -> bool:
         if self._home_pending and self._traj_done():
             self._home_pending = False
+            if self.level == 4:
+                # straight up above the object first (going home on a slant can catch it)
+                est = self.estimator.estimate
+                top = est.position[2] + float(np.linalg.norm(self.ctrl.object_half_sizes))
+                up = self.tips.copy()
+                up[:, 2] = np.maximum(up[:, 2], top + _ABOVE_M)
+                self._traj = MinJerk.with_speed(self.tips, up, self.t, self.gains.tip_speed_mps)
+                self._up_pending = True
+                return False
+            self._traj = MinJerk.with_speed(
+                self.tips, self.home_tips, self.t, self.gains.tip_speed_mps, 0.4
+            )
+        if self._up_pending and self._traj_done():
+            self._up_pending = False
             self._traj = MinJerk.with_speed(
                 self.tips, self.home_tips, self.t, self.gains.tip_speed_mps, 0.4
             )
@@ -277,6 +297,7 @@ class TriFingerSystem:
             rotation_axis=prim.axis,
             tip_radius=self.ctrl.tip_radius,
             turn=None if prim.axis is None else prim.rotation @ est.rotation.T,
+            final_rotation=prim.rotation if self._turn_aware_grasp() else None,
         )
         at_face = self._pregrasp()
         top = est.position[2] + float(np.max(np.abs(est.rotation) @ self.ctrl.object_half_sizes))
@@ -320,7 +341,13 @@ class TriFingerSystem:
         self.ctrl.set_free_targets(targets)
 
     def _closed(self, _ctx=None) -> bool:
-        touching = bool(np.all(self.touch[list(self.plan.fingers)] > self.gains.touch_threshold_N))
+        touch = self.touch[list(self.plan.fingers)]
+        touching = bool(np.all(touch > self.gains.touch_threshold_N))
+        if self.level == 4 and not touching:
+            # a finger at the end of its press that feels the object weakly (at the edge of
+            # its reach) counts too: its force comes from the QP once the grasp is on
+            weak = (touch > 0.3 * self.gains.touch_threshold_N) & (self._press_m >= _PRESS_M)
+            touching = bool(np.all((touch > self.gains.touch_threshold_N) | weak))
         if not touching:
             self._touch_since = None
             return False

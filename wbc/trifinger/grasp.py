@@ -88,6 +88,28 @@ def _best_assignment(
     return best
 
 
+def _best_assignment_turned(
+    faces: list[int],
+    nxy_start: np.ndarray,
+    dir_start: np.ndarray,
+    n_end: np.ndarray,
+    dir_end: np.ndarray,
+) -> tuple[float, tuple[int, ...]]:
+    """Fingers for ``faces`` minimising the misalignment at the start plus at the end of a
+    turn (``n_end`` the (6, 3) face normals then), plus 2·|n_z| of each face at the end (a
+    face turning up or down is hard to hold)."""
+    nxy_end = n_end[:, :2] / np.maximum(np.linalg.norm(n_end[:, :2], axis=1, keepdims=True), 1e-9)
+    vertical = 2.0 * float(np.sum(np.abs(n_end[faces, 2])))
+    best = (np.inf, ())
+    for fingers in itertools.permutations(range(3), len(faces)):
+        f = list(fingers)
+        c = float(np.sum(1.0 - np.sum(nxy_start[faces] * dir_start[f], axis=1)))
+        c += float(np.sum(1.0 - np.sum(nxy_end[faces] * dir_end[f], axis=1)))
+        if c + vertical < best[0]:
+            best = (c + vertical, fingers)
+    return best
+
+
 def plan_grasp(
     half_sizes: np.ndarray,
     position: np.ndarray,
@@ -100,6 +122,7 @@ def plan_grasp(
     low_contact: float = 0.0,
     keep_goal_face_free: bool = False,
     turn: np.ndarray | None = None,
+    final_rotation: np.ndarray | None = None,
 ) -> GraspPlan:
     """Choose the faces and fingers of a grasp.
 
@@ -120,6 +143,10 @@ def plan_grasp(
         turn: (3, 3) the world rotation the primitive applies (with ``rotation_axis``): the
             third finger goes on the face that this turn brings to the top (it ends pressing
             down on the top face instead of under the object).
+        final_rotation: (3, 3) the object's orientation at the end of an in-hand turn (without
+            ``rotation_axis``): the fingers are matched to the faces by their directions at
+            the start and, with the turned normals, at ``goal_position``; the face that turns
+            closest to vertical is left free.
         low_contact: how far below the face centre the contact points are, as a fraction
             of the face's half height (the tip stays clear of the table).
 
@@ -176,9 +203,18 @@ def plan_grasp(
                 free_options = [max(vertical, key=lambda f: nxy[f] @ to_goal)]
         candidates = [[f for f in vertical if f != free] for free in free_options]
 
+    turned = None
+    if final_rotation is not None and rotation_axis is None:
+        turned = normals @ np.asarray(final_rotation, dtype=float).T
+        dir_start = _finger_directions(position)
+        end = position if goal_position is None else np.asarray(goal_position, dtype=float)
+        dir_end = _finger_directions(end)
     best = (np.inf, (), [])
     for faces in candidates:
-        c, fingers = _best_assignment(faces, nxy, directions)
+        if turned is None:
+            c, fingers = _best_assignment(faces, nxy, directions)
+        else:
+            c, fingers = _best_assignment_turned(faces, nxy, dir_start, turned, dir_end)
         if c < best[0]:
             best = (c, fingers, faces)
     _, fingers, faces = best
