@@ -68,17 +68,22 @@ def test_stiffness_change_keeps_the_torque_continuous(system):
 
 
 def test_hybrid_inserts_at_1mm_from_a_straight_start(system, geometry):
+    """Measured: in 1.24 s without touching the rim (10 ms-averaged peak ~11 N): the lateral
+    set point is corrected all the way down, so the peg enters the 1 mm clearance directly."""
     start = sample_start("straight", geometry, np.random.default_rng(0))
-    result = run_episode(system, make_policy("hybrid", geometry), start, time_limit_s=4.0)
+    system.seed_noise(0)
+    policy = make_policy("hybrid", geometry)
+    result = run_episode(system, policy, start, time_limit_s=4.0)
     assert result.success, result
     assert result.final_depth_mm >= 29.9
-    assert result.time_s < 3.0
+    assert result.time_s < 1.5
+    assert policy.history == [HybridPhase.DESCEND, HybridPhase.INSERT]
     assert result.peak_force_10ms_n < 20.0
 
 
 def test_hybrid_inserts_at_1mm_from_below_the_surface(system, geometry):
     """Below the base's surface beside it: rise first, then across, then down (measured:
-    success in ~4.3 s, 10 ms-averaged peak ~26 N from a landing on the rim before the search)."""
+    success in ~2.4 s, 10 ms-averaged peak ~21 N from a landing on the rim before the search)."""
     rng = np.random.default_rng([0, 10, SCENARIOS.index("below")])  # the table's first start
     start = sample_start("below", geometry, rng)
     assert start[0][2] < geometry.surface_z
@@ -88,7 +93,22 @@ def test_hybrid_inserts_at_1mm_from_below_the_surface(system, geometry):
     assert result.success, result
     assert policy.history[:2] == [HybridPhase.RISE, HybridPhase.TRANSFER]
     assert HybridPhase.INSERT in policy.history
-    assert result.peak_force_10ms_n < 30.0
+    assert result.time_s < 3.0
+    assert result.peak_force_10ms_n < 25.0
+
+
+def test_variable_stiffness_pid_inserts_at_1mm_from_a_straight_start(system, geometry):
+    """The source's PID result at 1 mm is for the variable-stiffness policy: measured here 6/10
+    from straight starts (seed 0; the 4 failures stay on the rim 0.8-1.2 mm off the axis, the
+    friction lag the K_I <= 10 N/(m·s) integral cannot remove). This is the table's first
+    start, one that succeeds (in ~3.8 s)."""
+    rng = np.random.default_rng([0, 10, SCENARIOS.index("straight")])
+    start = sample_start("straight", geometry, rng)
+    system.seed_noise(0)
+    result = run_episode(system, make_policy("vs_pid", geometry), start, time_limit_s=5.0)
+    assert result.success, result
+    assert result.final_depth_mm >= 29.9
+    assert result.final_lateral_mm < 0.5  # within the 0.5 mm per-side gap
 
 
 @pytest.mark.parametrize("policy", ["pd", "pid"])

@@ -12,11 +12,12 @@ pointing down.
   linearly as the distance to the goal on that axis shrinks, up to ``k_max``; if the force on
   that axis exceeds ``f_lim`` the axis's stiffness (and with it its critical damping) drops to
   zero; it rises again by at most ``dk`` per step (the classic sawtooth).
-* :class:`HybridPolicy`: rise above the surface if needed, move across, descend the hole
-  axis to a hold point just above the entrance while the lateral, height and rotation set
-  points are corrected from the measured pose (10 Hz; removes the joint-friction offset the
-  impedance leaves: a policy-level integral, outside the controller's K_I limit), go down
-  once aligned within the clearance; on a rim landing the hole axis is **force controlled**
+* :class:`HybridPolicy`: rise above the surface if needed, move across (aimed past the hole
+  by the friction lag), descend the hole axis without stopping while the lateral and
+  rotation set points are corrected from the measured pose (10 Hz; removes the
+  joint-friction offset the impedance leaves: a policy-level integral, outside the
+  controller's K_I limit), hover just above the entrance only if not aligned within the
+  clearance; on a rim landing the hole axis is **force controlled**
   (a small downward force) while the lateral axes keep aligning with a small Lissajous
   search; in the hole, force down and compliant sideways.
 * :class:`ResetPolicy`: rise straight up (along the hole axis, compliant sideways) to a
@@ -210,19 +211,23 @@ class HybridPolicy(Policy):
 
     * RISE (start below ``surface + clear_height_m`` and not over the hole): the target goes
       straight up to the clearance height; sideways motion starts once the tip is above it.
-    * TRANSFER: a straight line at ``transfer_speed_m_s`` to the point above the hole at the
-      transfer height (the start height, at least the clearance height).
-    * DESCEND: down the hole axis with impedance on every axis. The target speed drops
-      linearly from ``descend_speed_m_s`` to ``contact_speed_m_s`` over the last
-      ``slow_height_m`` above the surface, and the target leads the measured tip by at most
-      ``max_lead_m`` (so a landing on the rim pushes with at most ``K_z max_lead_m``).
-      On the way the lateral and rotation set points are corrected at 10 Hz,
-      ``offset += correction_gain (goal − measured)`` (clipped): the joint friction of a
-      steady descent is constant, so the correction converges before the surface and the
-      peg usually enters without touching the rim. An axis that overshot the hole axis
-      while stuck (error against the offset, beyond ``flip_error_m``) flips its offset to
-      ``-flip_fraction`` times itself: the joint friction now acts the other way, so the
-      integral would otherwise need ~2x the friction lag of slow 10 Hz steps to come back.
+    * TRANSFER: a straight line to the point above the hole at the transfer height (the start
+      height, at least the clearance height), at ``transfer_speed_m_s`` braking at
+      ``transfer_decel_m_s2``, aimed ``transfer_lead_m`` past the hole along the way of
+      travel (the friction lag: the peg stops short of a target it approaches); that lead is
+      the first lateral set-point offset of DESCEND.
+    * DESCEND: down the hole axis with impedance on every axis, no stop above the entrance.
+      The target comes down at ``descend_speed_m_s`` and brakes at ``descend_decel_m_s2`` to
+      ``contact_speed_m_s`` at ``slow_height_m``; below that it leads the tip by at most
+      ``max_lead_m`` (a landing on the rim pushes with at most ``K_z max_lead_m``). Every
+      step the lateral set point is corrected, ``offset += descend_gain (axis − predicted)``
+      with the tip predicted ``predict_s`` ahead (not while it moves sideways faster than
+      ``correction_speed_m_s``): the descent keeps the joints moving, so the friction acts
+      the same way and the correction is nearly linear. A one-step-ahead gate at
+      ``hold_height_m``: if the predicted tip is not within ``align_fraction`` of the
+      per-side clearance, the z target stops ``hover_lead_m`` below the tip (friction holds
+      it) until aligned or ``max_hold_s``; released unaligned, the peg lands softly
+      (``soft_speed_m_s``, lead ``soft_lead_m``) and searches.
     * SEARCH (landed on the rim: ``−f_z > contact_force_n``): the hole axis (world z, the
       hole's axis) is force controlled at ``push_force_n`` down; laterally the set-point
       correction continues plus a Lissajous search of amplitude ``search_amplitude_m``.
@@ -231,17 +236,23 @@ class HybridPolicy(Policy):
 
     Args:
         clear_height_m: tip height above the surface for sideways motion [m].
-        transfer_speed_m_s: target speed of RISE and TRANSFER [m/s].
-        descend_speed_m_s, contact_speed_m_s: target descent speed far from / at the surface.
-        slow_height_m: height [m] over which the descent slows down.
+        transfer_speed_m_s: target speed of RISE and TRANSFER [m/s]; transfer_decel_m_s2
+            [m/s²]; transfer_lead_m [m]: see TRANSFER.
+        descend_speed_m_s, contact_speed_m_s: target descent speed far from / near the surface
+            [m/s]; descend_decel_m_s2 [m/s²]; slow_height_m [m]: see DESCEND.
+        hold_height_m, hover_lead_m [m], max_hold_s [s], align_fraction [-], soft_speed_m_s
+            [m/s], soft_lead_m [m]: the gate above the entrance (DESCEND).
         max_lead_m: largest lead [m] of the z target below the measured tip near the surface.
-        correction_gain: set-point correction per step [-] (0..1].
+        descend_gain [-], predict_s [s], correction_speed_m_s [m/s]: the DESCEND correction.
+        z_friction_offset_m: extra height [m] of the RISE target (the tip stops below it).
+        correction_gain: set-point correction per step on SEARCH / INSERT and of the rotation
+            [-] (0..1].
         push_force_n: downward force on the rim [N]; insert_force_n: in the hole [N].
         contact_force_n: measured downward force [N] that signals a landing on the rim.
         search_amplitude_m: Lissajous amplitude [m] (default: the per-side clearance, ≥ 0.3 mm).
         inside_stiffness: lateral stiffness in the hole [N/m].
-        max_offset_m: clip of the lateral set-point correction [m] (12 mm measured worse: more
-            wind-up on the rim).
+        max_offset_m: clip of the lateral set-point correction [m] (the friction lag after a
+            transfer reaches ~10 mm).
         search_gain: set-point correction per step on the rim [-].
         flip_fraction, flip_error_m: the overshoot flip above (0 disables it; default error:
             the per-side clearance).
