@@ -180,6 +180,14 @@ def main(argv: list[str] | None = None) -> int:
             f"{r['success_rate']:>8.0%} {ttg:>10} {r['tick_median_us']:>9.0f} "
             f"{r['target_cost']:>7} {r['published_cost']:>9}"
         )
+    for level, r in table.items():
+        if level == 4 or len(args.level) == 1:
+            print(f"level {level} per goal:  goal    cost  pos [mm]  rot [deg]  success")
+            for k, e in enumerate(r["episodes"]):
+                print(
+                    f"{'':>18}{args.seed + k:>5} {e['cost']:>7.4f} {e['position_error_mm']:>9.1f} "
+                    f"{e['rotation_error_deg']:>10.1f}  {e['success']}"
+                )
     if args.json is not None:
         out = {"object": args.object, "grasp": args.grasp, "camera": config.camera, "levels": table}
         args.json.write_text(json.dumps(out, indent=2))

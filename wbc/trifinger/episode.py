@@ -19,7 +19,7 @@ from wbc.errors import InvalidInput
 from wbc.models.trifinger import HOME_CONFIGURATION, build_trifinger
 from wbc.plant import MujocoPlant
 
-from .benchmark import TARGET_COST, Pose, Task, cost, success
+from .benchmark import TARGET_COST, Pose, Task, cost, rotation_angle, success
 from .controller import Gains, GraspMode
 from .fsm import STATES, TriFingerSystem
 
@@ -92,6 +92,7 @@ class EpisodeResult:
         normal_forces, friction_ratio: per tick (3,) QP normal force [N] and
             ``‖f_t‖ / (μ f_n)`` of each contact (nan when the finger is not in contact).
         history: FSM transitions; fallbacks: ticks on the fallback torque; events: notes.
+        position_error_m, rotation_error_rad: the last step's errors to the goal pose.
     """
 
     level: int
@@ -108,6 +109,9 @@ class EpisodeResult:
     history: list = field(repr=False)
     fallbacks: int = 0
     events: list = field(default_factory=list)
+    #: the last step's position error [m] and rotation error [rad] (to the goal)
+    position_error_m: float = float("nan")
+    rotation_error_rad: float = float("nan")
 
     def summary(self) -> dict:
         """JSON-ready per-episode numbers."""
@@ -118,6 +122,8 @@ class EpisodeResult:
             "time_to_goal_s": self.time_to_goal,
             "duration_s": self.duration,
             "tick_median_us": self.tick_median_us,
+            "position_error_mm": 1e3 * self.position_error_m,
+            "rotation_error_deg": float(np.degrees(self.rotation_error_rad)),
             "fallbacks": self.fallbacks,
             "regrasps": sum(1 for h in self.history if h.dst == "reset") - 1,
             "events": list(self.events),
@@ -239,4 +245,6 @@ def run_episode(
         system.fsm.history,
         fallbacks,
         system.events,
+        float(np.linalg.norm(pose.position - task.goal.position)),
+        rotation_angle(pose.quaternion, task.goal.quaternion),
     )

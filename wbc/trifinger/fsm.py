@@ -126,6 +126,8 @@ class TriFingerSystem:
         self.release_flips = True
         #: level 4 regrasp: choose the grasp faces for the start and the end of each turn
         self.turn_aware_grasp = True
+        self._into_failures = 0
+        self._in_into = False
         model = scene.robot.model
         self._model, self._data = model, model.createData()
         self._tip_ids = [scene.robot.frame_id(f) for f in self.ctrl.frames]
@@ -232,6 +234,9 @@ class TriFingerSystem:
 
     # ------------------------------------------------------------------ states
     def _enter_reset(self, _ctx=None) -> None:
+        if self._in_into:
+            self._into_failures += 1
+        self._in_into = False
         held = list(self.ctrl.fingers)
         if held:
             self.ctrl.release()
@@ -253,7 +258,14 @@ class TriFingerSystem:
 
     def _turn_aware_grasp(self) -> bool:
         """Level 4 in-hand turns (regrasp, direct): faces chosen for the start and the end."""
-        return self.level == 4 and self.rotation_strategy == "regrasp" and self.turn_aware_grasp
+        # after a failed Into (a face out of reach), the next try takes the plain placement
+        plain = self._into_failures % 2 == 1
+        return (
+            self.level == 4
+            and self.rotation_strategy == "regrasp"
+            and self.turn_aware_grasp
+            and not plain
+        )
 
     def _near_object(self) -> bool:
         """A finger of the plan is within 2 cm of the object's bounding sphere."""
@@ -328,6 +340,7 @@ class TriFingerSystem:
         self._press_m = np.zeros(len(self.plan.fingers))
         self._into_last_t = self.t
         self._touch_since = None
+        self._in_into = True
 
     def _update_into(self, _ctx=None) -> None:
         f = list(self.plan.fingers)
@@ -356,6 +369,7 @@ class TriFingerSystem:
         return self.t - self._touch_since >= 0.03
 
     def _enter_goal(self, _ctx=None) -> None:
+        self._in_into = False
         f = list(self.plan.fingers)
         self.estimator.set_grasp(self.plan.fingers, self.tips, self.t)
         est = self.estimator.estimate

@@ -1,0 +1,106 @@
+"""Level 4 of the TriFinger benchmark: the regrasp decomposition and in-hand turns."""
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from wbc.trifinger.benchmark import goal_set
+from wbc.trifinger.controller import Gains
+from wbc.trifinger.episode import EpisodeConfig, run_episode
+from wbc.trifinger.grasp import face_normals_local, plan_grasp
+from wbc.trifinger.primitives import face_up_rotations, regrasp_rotation, rotation_angles
+
+
+def _rotation(quaternion: np.ndarray) -> np.ndarray:
+    w, x, y, z = quaternion
+    return pin.Quaternion(w, x, y, z).normalized().toRotationMatrix()
+
+
+def test_face_up_rotations_rest_on_a_face():
+    rotations = face_up_rotations(12)
+    assert rotations.shape == (72, 3, 3)
+    eye = np.einsum("nij,nkj->nik", rotations, rotations)
+    assert np.allclose(eye, np.eye(3), atol=1e-12)
+    assert np.allclose(np.linalg.det(rotations), 1.0)
+    # one object axis is vertical in each: the object rests on a face
+    assert np.allclose(np.abs(rotations[:, 2, :]).max(axis=1), 1.0)
+    # all 6 faces come up
+    up = {tuple(np.round(r[2], 6)) for r in rotations}
+    assert len(up) == 6
+
+
+def test_regrasp_rotation_splits_large_turns_into_two_of_at_most_102_degrees():
+    rng = np.random.default_rng(3)
+    worst = 0.0
+    for _ in range(100):
+        start = pin.exp3(np.array([0.0, 0.0, rng.uniform(0.0, 2.0 * np.pi)]))
+        q = rng.normal(size=4)
+        goal = _rotation(q / np.linalg.norm(q))
+        mid, first, second = regrasp_rotation(start, goal, max_turn_rad=1.75)
+        direct = float(rotation_angles(start, goal[None])[0])
+        if mid is None:
+            assert direct <= 1.75 and first == pytest.approx(direct) and second == 0.0
+            continue
+        assert direct > 1.75
+        assert np.isclose(np.abs(mid[2]).max(), 1.0)  # face-up: it can be put down
+        assert first == pytest.approx(float(rotation_angles(start, mid[None])[0]))
+        assert second == pytest.approx(float(rotation_angles(mid, goal[None])[0]))
+        worst = max(worst, first, second)
+    # measured over 300 random goals: 101.2 deg at 5 deg yaw sampling
+    assert np.radians(80.0) < worst < np.radians(102.0)
+
+
+def test_turn_aware_grasp_covers_the_faces_the_turn_keeps_horizontal():
+    # a 90 deg turn about world x: the faces +-y of the cube become top and bottom
+    half = np.full(3, 0.0325)
+    position = np.array([0.0, 0.0, 0.0325])
+    final = pin.exp3(np.array([np.pi / 2, 0.0, 0.0]))
+    plan = plan_grasp(half, position, np.eye(3), goal_position=position, final_rotation=final)
+    normals = plan.normals_local
+    assert len(plan.fingers) == 3
+    # both +-x faces (they stay vertical) are covered, only one of +-y
+    covered = {tuple(n) for n in np.round(normals).astype(int)}
+    assert (1, 0, 0) in covered and (-1, 0, 0) in covered
+    assert sum(abs(n[1]) for n in np.round(normals).astype(int)) == 1
+    assert face_normals_local().shape == (6, 3)
+
+
+@pytest.fixture(scope="module")
+def turn_episode():
+    """Level-4 goal 0, strategy direct: a 67 deg turn in one grasp, moved 0.2 m and 6 cm up."""
+    task = goal_set(4, 1)[0]
+    config = EpisodeConfig(seconds=6.5, stop_when_held=False, rotation_strategy="direct")
+    return task, run_episode(task, config)
+
+
+def test_in_hand_turn_reaches_the_goal_orientation(turn_episode):
+    task, result = turn_episode
+    start_error = np.degrees(
+        float(
+            rotation_angles(
+                _rotation(task.start.quaternion), _rotation(task.goal.quaternion)[None]
+            )[0]
+        )
+    )
+    assert start_error > 60.0
+    # measured at 6.5 s: 1.0 deg and 13 mm (still converging in position); with the level
+    # 1-3 gains (no orientation integral) the cube sat 17 deg off for the rest of the episode
+    assert np.degrees(result.rotation_error_rad) < 3.0
+    assert result.position_error_m < 0.02
+    assert [h.dst for h in result.history][-1] == "goal" and not result.events
+
+
+def test_level4_gains_add_the_orientation_integral():
+    g = Gains.level4()
+    assert g.rotation_ki > 0.0 and Gains().rotation_ki == 0.0
+    assert g.object_integral_limit_ms > Gains().object_integral_limit_ms
+
+
+@pytest.mark.slow
+def test_level4_regrasp_episode():
+    """Goal 1 (133 deg from the start): turn 90 deg, put down, re-grasp, 89 deg to the goal
+    (measured: cost 0.006, 3.2 mm, 0.3 deg at 15 s)."""
+    task = goal_set(4, 2)[1]
+    result = run_episode(task, EpisodeConfig(seconds=15.0, stop_when_held=False))
+    assert "place" in [h.dst for h in result.history]
+    assert result.cost < 0.02, result.summary()
