@@ -238,11 +238,11 @@ def test_drop_and_recover():
 
 @pytest.mark.slow
 def test_level4_goal_without_a_flip():
-    """Level-4 goal 4 needs no flip: a 1.74 rad turn in one grasp (measured: cost 0.053;
-    the project target 0.05 is not reached on it)."""
+    """Level-4 goal 4 needs no flip: a 1.74 rad turn in one grasp (measured with the level-4
+    gains, full 15 s: cost 0.0000; with the level 1-3 gains it was 0.053)."""
     task = goal_set(4, 5)[4]
-    result = run_episode(task, EpisodeConfig(seconds=10.0))
-    assert result.cost < 0.06
+    result = run_episode(task, EpisodeConfig(seconds=15.0, stop_when_held=False))
+    assert result.cost < 0.01 and result.success, result.summary()
 
 
 @pytest.mark.slow
