@@ -270,7 +270,7 @@ class HybridPolicy(Policy):
         clear_height_m: float = 0.012,
         transfer_speed_m_s: float = 0.3,
         transfer_decel_m_s2: float = 2.0,
-        transfer_lead_m: float = 0.006,
+        transfer_lead_m: float = 0.012,
         descend_speed_m_s: float = 0.25,
         descend_decel_m_s2: float = 1.5,
         slow_height_m: float = 0.015,
@@ -290,8 +290,8 @@ class HybridPolicy(Policy):
         push_force_n: float = 3.0,
         push_damping: float = 150.0,
         contact_force_n: float = 3.5,
-        insert_force_n: float = 12.0,
-        insert_damping: float = 60.0,
+        insert_force_n: float = 10.0,
+        insert_damping: float = 80.0,
         inside_stiffness: float = 150.0,
         search_amplitude_m: float | None = None,
         search_frequencies_hz: tuple[float, float] = (1.1, 1.7),
@@ -548,10 +548,17 @@ class HybridPolicy(Policy):
 
     def _insert(self, obs: Observation) -> Command:
         g = self.geometry
-        self.target_position[:2] = g.hole_position[:2]
-        self._correct(obs)
+        if HybridPhase.SEARCH not in self.history:
+            # straight from DESCEND: the offset learnt on the way down balances the friction
+            # of the descent, which goes on in the hole (dropping it swings the peg into a
+            # wall); stiff sideways
+            self.target_position[:2] = g.hole_position[:2] + self.offset_xy
+            stiffness = _stiffness(STIFFNESS_MAX[0])
+        else:  # after a rim search the offset is the rim's: compliant, the walls guide
+            self.target_position[:2] = g.hole_position[:2]
+            self._correct(obs)
+            stiffness = _stiffness(self.inside_stiffness)
         self.target_rotation = self._aligned_rotation()
-        stiffness = _stiffness(self.inside_stiffness)
         return self._force_command(stiffness, self.insert_force_n, self.insert_damping)
 
 
