@@ -61,6 +61,8 @@ _FLIP_CLEARANCE_M = 0.006  # the turning edges of a flip clear the table by this
 _TURN_DONE_RAD = 0.1  # a placed primitive's orientation reached within this angle [rad]
 _REGRASP_DONE_RAD = 0.05  # a regrasp turn is put down once within this angle [rad]
 _TURN_CLEARANCE_M = 0.008  # a regrasp turn: the object's corners clear the table by this [m]
+_TURN_HEIGHT_M = 0.07  # level 4: centre height of the object during a central turn [m]
+_CENTRAL_TURN_MIN_RAD = 0.3  # level 4: smaller turns happen on the way to the goal [rad]
 
 
 def level_rotation(rotation: np.ndarray) -> np.ndarray:
@@ -126,6 +128,10 @@ class TriFingerSystem:
         self.release_flips = True
         #: level 4 regrasp: choose the grasp faces for the start and the end of each turn
         self.turn_aware_grasp = True
+        #: level 4 regrasp: turns larger than _CENTRAL_TURN_MIN_RAD are made at turn_point_m
+        #: (the object is carried there, turned in place, then carried to the goal)
+        self.central_turn = True
+        self.turn_point_m = (0.0, 0.0, _TURN_HEIGHT_M)
         self._into_failures = 0
         self._in_into = False
         model = scene.robot.model
@@ -267,6 +273,10 @@ class TriFingerSystem:
             and not plain
         )
 
+    def _central_turn(self) -> bool:
+        """Level 4 regrasp: in-hand turns happen at :attr:`turn_point_m`."""
+        return self.level == 4 and self.rotation_strategy == "regrasp" and self.central_turn
+
     def _near_object(self) -> bool:
         """A finger of the plan is within 2 cm of the object's bounding sphere."""
         est = self.estimator.estimate
@@ -383,13 +393,26 @@ class TriFingerSystem:
         nan = np.isnan(position)
         position[nan] = est.position[nan]
         rotation = prim.rotation if self.level == 4 else level_rotation(est.rotation)
-        # lift off the table first, travel above it, then down to the goal height
-        lift = max(est.position[2], position[2]) + _LIFT_M
-        far = np.linalg.norm(position[:2] - est.position[:2]) > 0.01
-        waypoints = [est.position]
-        if far:
-            waypoints += [np.r_[est.position[:2], lift], np.r_[position[:2], lift]]
-        waypoints.append(position)
+        turn = float(np.linalg.norm(pin.log3(rotation @ est.rotation.T)))
+        turn_segment = None
+        if self._central_turn() and turn > _CENTRAL_TURN_MIN_RAD:
+            # up where it is, over to the turn point, turn there (the fingers have the most
+            # torque to spare near the arena centre), then on to the goal
+            centre = np.array(self.turn_point_m, dtype=float)
+            if prim.kind == "turn":
+                position = centre.copy()
+            waypoints = [est.position, np.r_[est.position[:2], centre[2]], centre, centre]
+            turn_segment = 2
+            if np.linalg.norm(position - centre) > 1e-3:
+                waypoints.append(position)
+        else:
+            # lift off the table first, travel above it, then down to the goal height
+            lift = max(est.position[2], position[2]) + _LIFT_M
+            far = np.linalg.norm(position[:2] - est.position[:2]) > 0.01
+            waypoints = [est.position]
+            if far:
+                waypoints += [np.r_[est.position[:2], lift], np.r_[position[:2], lift]]
+            waypoints.append(position)
         self._ref = PoseReference(
             np.array(waypoints),
             est.rotation,
@@ -397,6 +420,7 @@ class TriFingerSystem:
             self.t,
             self.gains.object_speed_mps,
             self.gains.rotation_speed_radps,
+            turn_segment=turn_segment,
         )
         self._last_touch_t = self.t
         self._held_since = None

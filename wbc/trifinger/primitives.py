@@ -18,6 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from wbc.errors import InvalidInput
+
 __all__ = [
     "MinJerk",
     "PoseReference",
@@ -93,9 +95,15 @@ class PoseReference:
         rotation0, rotation1: start and end orientation (3, 3).
         t0: start time [s].
         speed: mean speed [m/s]; rotation_speed: mean angular speed [rad/s].
+        turn_segment: if given, the index of the position segment during which the whole
+            rotation happens (that segment lasts at least the rotation's time; typically a
+            segment from a waypoint to itself: turn in place). Default: the rotation spans
+            the whole reference from ``t0``.
     """
 
-    def __init__(self, positions, rotation0, rotation1, t0, speed, rotation_speed):
+    def __init__(
+        self, positions, rotation0, rotation1, t0, speed, rotation_speed, turn_segment=None
+    ):
         self.points = np.atleast_2d(np.asarray(positions, dtype=float))
         self.r0, self.r1 = np.asarray(rotation0, float), np.asarray(rotation1, float)
         self.axis_angle = pin.log3(self.r0.T @ self.r1)  # in the start's axes
@@ -104,7 +112,18 @@ class PoseReference:
         self.segment_s = np.maximum(0.5, 1.875 * lengths / speed)
         angle = float(np.linalg.norm(self.axis_angle))
         self.rotation_s = max(0.25, 1.875 * angle / rotation_speed)
-        self.duration = max(float(self.segment_s.sum()), self.rotation_s, 0.25)
+        self.rotation_t0 = 0.0  # rotation start, after t0 [s]
+        if turn_segment is not None:
+            if not 0 <= int(turn_segment) < len(self.segment_s):
+                raise InvalidInput(
+                    f"turn_segment must be a segment index in [0, {len(self.segment_s) - 1}], "
+                    f"got {turn_segment!r}"
+                )
+            k = int(turn_segment)
+            self.segment_s[k] = max(self.segment_s[k], self.rotation_s)
+            self.rotation_t0 = float(self.segment_s[:k].sum())
+            self.rotation_s = float(self.segment_s[k])
+        self.duration = max(float(self.segment_s.sum()), self.rotation_t0 + self.rotation_s, 0.25)
 
     def done(self, t: float) -> bool:
         return t >= self.t0 + self.duration
@@ -120,7 +139,7 @@ class PoseReference:
                 p, v, a = self.points[k] + s * d, d * ds / T, d * dds / T**2
                 break
             start += T
-        s, ds, _ = _min_jerk(tau / self.rotation_s)
+        s, ds, _ = _min_jerk((tau - self.rotation_t0) / self.rotation_s)
         rotation = self.r0 @ pin.exp3(s * self.axis_angle)
         omega = self.r0 @ self.axis_angle * (ds / self.rotation_s)
         return ObjectReference(p, v, a, rotation, omega)
