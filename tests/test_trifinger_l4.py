@@ -4,11 +4,17 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from wbc.errors import InvalidInput
 from wbc.trifinger.benchmark import goal_set
 from wbc.trifinger.controller import Gains
 from wbc.trifinger.episode import EpisodeConfig, run_episode
 from wbc.trifinger.grasp import face_normals_local, plan_grasp
-from wbc.trifinger.primitives import face_up_rotations, regrasp_rotation, rotation_angles
+from wbc.trifinger.primitives import (
+    PoseReference,
+    face_up_rotations,
+    regrasp_rotation,
+    rotation_angles,
+)
 
 
 def _rotation(quaternion: np.ndarray) -> np.ndarray:
@@ -104,3 +110,39 @@ def test_level4_regrasp_episode():
     result = run_episode(task, EpisodeConfig(seconds=15.0, stop_when_held=False))
     assert "place" in [h.dst for h in result.history]
     assert result.cost < 0.02, result.summary()
+
+
+def test_pose_reference_turns_only_in_its_turn_segment():
+    start, centre, goal = np.zeros(3), np.array([0.1, 0.0, 0.0]), np.array([0.1, 0.1, 0.0])
+    r1 = pin.exp3(np.array([0.0, 0.0, 1.5]))
+    ref = PoseReference(
+        np.array([start, centre, centre, goal]), np.eye(3), r1, 0.0, 0.15, 1.5, turn_segment=1
+    )
+    move_s, turn_s = ref.segment_s[0], ref.segment_s[1]
+    assert turn_s == pytest.approx(1.875 * 1.5 / 1.5)  # the turn's time, not the 0.5 s minimum
+    assert ref.duration == pytest.approx(float(ref.segment_s.sum()))
+    # no rotation while it moves to the centre, all of it there, none on the way on
+    early = ref(0.9 * move_s)
+    assert np.allclose(early.rotation, np.eye(3)) and np.allclose(early.angular_velocity, 0.0)
+    mid = ref(move_s + 0.5 * turn_s)
+    assert np.allclose(mid.position, centre)
+    assert np.linalg.norm(mid.angular_velocity) > 1.0
+    assert np.degrees(rotation_angles(mid.rotation, np.eye(3)[None])[0]) == pytest.approx(
+        43.0, abs=0.1
+    )
+    late = ref(move_s + turn_s + 0.1)
+    assert np.allclose(late.rotation, r1) and np.linalg.norm(late.velocity) > 0.0
+    with pytest.raises(
+        InvalidInput, match=r"turn_segment must be a segment index in \[0, 2\], got 3"
+    ):
+        PoseReference(np.array([start, centre, centre, goal]), np.eye(3), r1, 0.0, 0.15, 1.5, 3)
+
+
+@pytest.mark.slow
+def test_level4_central_turn_episode():
+    """Goal 3 (the cube starts 0.14 m from the centre): turned at the arena centre it reaches
+    the goal (measured: cost 0.0001 at 15 s); turned on the way, a finger sat at its torque
+    limit and the cube slipped out (cost 0.56)."""
+    task = goal_set(4, 4)[3]
+    result = run_episode(task, EpisodeConfig(seconds=15.0, stop_when_held=False))
+    assert not result.events and result.cost < 0.005, result.summary()
