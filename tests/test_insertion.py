@@ -83,7 +83,7 @@ def test_hybrid_inserts_at_1mm_from_a_straight_start(system, geometry):
 
 def test_hybrid_inserts_at_1mm_from_below_the_surface(system, geometry):
     """Below the base's surface beside it: rise first, then across, then down (measured:
-    success in ~2.4 s, 10 ms-averaged peak ~21 N from a landing on the rim before the search)."""
+    success in ~3.4 s after a rim search, 10 ms-averaged peak ~17 N)."""
     rng = np.random.default_rng([0, 10, SCENARIOS.index("below")])  # the table's first start
     start = sample_start("below", geometry, rng)
     assert start[0][2] < geometry.surface_z
@@ -93,15 +93,15 @@ def test_hybrid_inserts_at_1mm_from_below_the_surface(system, geometry):
     assert result.success, result
     assert policy.history[:2] == [HybridPhase.RISE, HybridPhase.TRANSFER]
     assert HybridPhase.INSERT in policy.history
-    assert result.time_s < 3.0
-    assert result.peak_force_10ms_n < 25.0
+    assert result.time_s < 4.0
+    assert result.peak_force_10ms_n < 20.0
 
 
 def test_variable_stiffness_pid_inserts_at_1mm_from_a_straight_start(system, geometry):
     """The source's PID result at 1 mm is for the variable-stiffness policy: measured here 6/10
-    from straight starts (seed 0; the 4 failures stay on the rim 0.8-1.2 mm off the axis, the
-    friction lag the K_I <= 10 N/(m·s) integral cannot remove). This is the table's first
-    start, one that succeeds (in ~3.8 s)."""
+    from straight starts (seed 0, 6 s; VS-PD 6/10 too): 3 failures stay on the rim 0.8-1.2 mm
+    off the axis (the friction lag the K_I <= 10 N/(m·s) integral cannot remove), one stops
+    at 29.8 mm. This is the table's first start, one that succeeds (in ~3.8 s)."""
     rng = np.random.default_rng([0, 10, SCENARIOS.index("straight")])
     start = sample_start("straight", geometry, rng)
     system.seed_noise(0)
@@ -113,9 +113,10 @@ def test_variable_stiffness_pid_inserts_at_1mm_from_a_straight_start(system, geo
 
 @pytest.mark.parametrize("policy", ["pd", "pid"])
 def test_fixed_gains_at_1mm_stick_on_the_rim(system, geometry, policy):
-    """Measured (the issue hoped PID would succeed; here it does not): with fixed gains the
-    friction offset (~2 mm at 1000 N/m) exceeds the 0.5 mm gap, the peg lands on the rim and
-    stays there pushing ~30 N; K_I <= 10 N/(m·s) is far too weak to slide it within 2 s."""
+    """Measured 0/10 for both from straight starts (seed 0, 6 s): with fixed gains the friction
+    offset (4.6-7.4 mm from the axis at the end) exceeds the 0.5 mm gap, the peg lands on the
+    rim and stays there; K_I <= 10 N/(m·s) is far too weak to slide it. (The source's "PID
+    100 % at 1 mm" is the variable-stiffness PID: see the test above.)"""
     start = sample_start("straight", geometry, np.random.default_rng(0))
     result = run_episode(system, make_policy(policy, geometry), start, time_limit_s=2.0)
     assert not result.success

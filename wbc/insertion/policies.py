@@ -224,7 +224,7 @@ class HybridPolicy(Policy):
       with the tip predicted ``predict_s`` ahead (not while it moves sideways faster than
       ``correction_speed_m_s``): the descent keeps the joints moving, so the friction acts
       the same way and the correction is nearly linear. A one-step-ahead gate at
-      ``hold_height_m``: if the predicted tip is not within ``align_fraction`` of the
+      ``hold_height_m``: if the tip predicted ``gate_predict_s`` ahead is not within ``align_fraction`` of the
       per-side clearance, the z target stops ``hover_lead_m`` below the tip (friction holds
       it) until aligned or ``max_hold_s``; released unaligned, the peg lands softly
       (``soft_speed_m_s``, lead ``soft_lead_m``) and searches.
@@ -243,7 +243,9 @@ class HybridPolicy(Policy):
         hold_height_m, hover_lead_m [m], max_hold_s [s], align_fraction [-], soft_speed_m_s
             [m/s], soft_lead_m [m]: the gate above the entrance (DESCEND).
         max_lead_m: largest lead [m] of the z target below the measured tip near the surface.
-        descend_gain [-], predict_s [s], correction_speed_m_s [m/s]: the DESCEND correction.
+        descend_gain [-], predict_s [s], correction_speed_m_s [m/s], descend_rotation_gain
+            [-]: the DESCEND correction; gate_predict_s [s], tilt_fraction [-] (tilt within
+            ``tilt_fraction`` gap / peg half side [rad]): the gate.
         z_friction_offset_m: extra height [m] of the RISE target (the tip stops below it).
         correction_gain: set-point correction per step on SEARCH / INSERT and of the rotation
             [-] (0..1].
@@ -251,8 +253,9 @@ class HybridPolicy(Policy):
         contact_force_n: measured downward force [N] that signals a landing on the rim.
         search_amplitude_m: Lissajous amplitude [m] (default: the per-side clearance, ≥ 0.3 mm).
         inside_stiffness: lateral stiffness in the hole [N/m].
-        max_offset_m: clip of the lateral set-point correction [m] (the friction lag after a
-            transfer reaches ~10 mm).
+        max_offset_m: clip of the lateral set-point correction on the way down [m] (the
+            friction lag after a transfer reaches ~10 mm); search_max_offset_m: the same on
+            the rim and in the hole (15 mm there: the overshoot flips swing the peg ±8 mm).
         search_gain: set-point correction per step on the rim [-].
         flip_fraction, flip_error_m: the overshoot flip above (0 disables it; default error:
             the per-side clearance).
@@ -274,7 +277,7 @@ class HybridPolicy(Policy):
         descend_speed_m_s: float = 0.25,
         descend_decel_m_s2: float = 1.5,
         slow_height_m: float = 0.015,
-        contact_speed_m_s: float = 0.04,
+        contact_speed_m_s: float = 0.03,
         hold_height_m: float = 0.0025,
         hover_lead_m: float = 0.001,
         max_hold_s: float = 0.4,
@@ -284,7 +287,10 @@ class HybridPolicy(Policy):
         max_lead_m: float = 0.012,
         descend_gain: float = 0.6,
         predict_s: float = 0.1,
+        gate_predict_s: float = 0.03,
         align_fraction: float = 0.8,
+        tilt_fraction: float = 0.4,
+        descend_rotation_gain: float = 0.35,
         correction_gain: float = 0.35,
         correction_speed_m_s: float = 0.06,
         push_force_n: float = 3.0,
@@ -296,6 +302,7 @@ class HybridPolicy(Policy):
         search_amplitude_m: float | None = None,
         search_frequencies_hz: tuple[float, float] = (1.1, 1.7),
         max_offset_m: float = 0.015,
+        search_max_offset_m: float = 0.008,
         caught_depth_m: float | None = None,
         caught_lateral_m: float = 6e-4,
         fallback_s: float | None = None,
@@ -329,15 +336,18 @@ class HybridPolicy(Policy):
         self.soft_lead_m = float(soft_lead_m)
         self.z_friction_offset_m = float(z_friction_offset_m)
         self.descend_gain = float(descend_gain)
+        self.descend_rotation_gain = float(descend_rotation_gain)
         self.predict_s = float(predict_s)
+        self.gate_predict_s = float(gate_predict_s)
         # aligned: the predicted tip within ``align_fraction`` of the per-side clearance
         self.align_tol_m = max(align_fraction * geometry.gap, 1e-4)
-        self.align_tol_rad = 0.4 * geometry.gap / geometry.peg_half
+        self.align_tol_rad = tilt_fraction * geometry.gap / geometry.peg_half
         self.contact_speed_m_s = float(contact_speed_m_s)
         self.max_lead_m = float(max_lead_m)
         self.correction_gain = float(correction_gain)
         self.correction_speed_m_s = float(correction_speed_m_s)
         self.max_offset_m = float(max_offset_m)  # friction lag at 1000 N/m: up to ~10 mm
+        self.search_max_offset_m = float(search_max_offset_m)
         # opt-in (off by default: 1 mm below 8/10 with, 10/10 without; 0.5 mm no better)
         self.caught_depth_m = np.inf if caught_depth_m is None else float(caught_depth_m)
         self.caught_lateral_m = float(caught_lateral_m)
@@ -416,8 +426,8 @@ class HybridPolicy(Policy):
             self.offset_xy = np.where(flip, -self.flip_fraction * self.offset_xy, self.offset_xy)
             self.offset_xy = np.clip(
                 self.offset_xy + a * error,
-                -self.max_offset_m,
-                self.max_offset_m,
+                -self.search_max_offset_m,
+                self.search_max_offset_m,
             )
         if np.linalg.norm(obs.velocity[3:]) < 0.05:
             error = pin.log3(g.goal.rotation @ obs.rotation.T)
@@ -493,7 +503,7 @@ class HybridPolicy(Policy):
             z = max(z, obs.position[2] - lead)
         # the gate looks one step ahead (at 40 mm/s the tip moves 4 mm per step)
         if not self.released and height + 0.1 * min(obs.velocity[2], 0.0) < self.hold_height_m:
-            predicted = obs.position[:2] + self.predict_s * obs.velocity[:2]
+            predicted = obs.position[:2] + self.gate_predict_s * obs.velocity[:2]
             lateral = np.max(np.abs(predicted - g.hole_position[:2]))
             tilt = np.linalg.norm(pin.log3(g.goal.rotation @ obs.rotation.T))
             if self.hold_start is None:
@@ -525,7 +535,7 @@ class HybridPolicy(Policy):
         if np.linalg.norm(obs.velocity[3:]) < 0.05:
             error = pin.log3(g.goal.rotation @ obs.rotation.T)
             self.offset_rad = _clip_norm(
-                self.offset_rad + self.correction_gain * error, self.max_offset_rad
+                self.offset_rad + self.descend_rotation_gain * error, self.max_offset_rad
             )
 
     def _force_command(self, stiffness: np.ndarray, push: float, damping: float) -> Command:

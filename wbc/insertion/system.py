@@ -255,6 +255,7 @@ class InsertionSystem:
         self.controller.add_task(self.task, level=1)
         self.controller.add_task(self.posture, level=2)
         self._site = self.plant.data.site(scene.sites["wrist_ft"])
+        self._tip_site = self.plant.data.site(scene.sites["peg_tip"])  # true tip (outcome)
         self._tip_frame = scene.robot.frame_id("peg_tip")
         self._pdata = scene.robot.model.createData()
         self.reset()
@@ -315,7 +316,7 @@ class InsertionSystem:
 
     def true_tip_pose(self) -> pin.SE3:
         """True peg-tip pose from the plant (world)."""
-        site = self.plant.data.site(self.scene.sites["peg_tip"])
+        site = self._tip_site
         return pin.SE3(site.xmat.reshape(3, 3).copy(), site.xpos.copy())
 
     def observe(self) -> Observation:
@@ -420,11 +421,12 @@ class InsertionSystem:
     # ------------------------------------------------------------------ outcome
     def insertion_depth(self) -> float:
         """Depth [m] of the true peg tip below the hole entrance (negative above it)."""
-        return self.surface_z - float(self.true_tip_pose().translation[2])
+        return self.surface_z - float(self._tip_site.xpos[2])
 
     def lateral_error(self) -> float:
         """Horizontal distance [m] of the true peg tip from the hole axis."""
-        return float(np.linalg.norm(self.true_tip_pose().translation[:2] - self.hole_position[:2]))
+        tip = self._tip_site.xpos
+        return float(np.hypot(tip[0] - self.hole_position[0], tip[1] - self.hole_position[1]))
 
     def is_inserted(self, goal_radius_m: float = 0.005) -> bool:
         """The true tip is at the insertion depth within ``goal_radius_m`` of the hole axis."""
