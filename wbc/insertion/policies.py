@@ -255,7 +255,7 @@ class HybridPolicy(Policy):
         inside_stiffness: lateral stiffness in the hole [N/m].
         max_offset_m: clip of the lateral set-point correction on the way down [m] (the
             friction lag after a transfer reaches ~10 mm); search_max_offset_m: the same on
-            the rim and in the hole (15 mm there: the overshoot flips swing the peg ±8 mm).
+            the rim and in the hole (15 mm there: the overshoot flips can swing the peg ±8 mm).
         search_gain: set-point correction per step on the rim [-].
         flip_fraction, flip_error_m: the overshoot flip above (0 disables it; default error:
             the per-side clearance).
@@ -302,7 +302,7 @@ class HybridPolicy(Policy):
         search_amplitude_m: float | None = None,
         search_frequencies_hz: tuple[float, float] = (1.1, 1.7),
         max_offset_m: float = 0.015,
-        search_max_offset_m: float = 0.008,
+        search_max_offset_m: float = 0.012,
         caught_depth_m: float | None = None,
         caught_lateral_m: float = 6e-4,
         fallback_s: float | None = None,
