@@ -104,12 +104,15 @@ def test_level4_gains_add_the_orientation_integral():
 
 @pytest.mark.slow
 def test_level4_regrasp_episode():
-    """Goal 1 (133 deg from the start): turn 90 deg, put down, re-grasp, 89 deg to the goal
-    (measured: cost 0.006, 3.2 mm, 0.3 deg at 15 s)."""
+    """Goal 1 (133 deg from the start): turn 90 deg, put down, re-grasp, 89 deg to the goal,
+    both turns at the arena centre (measured: cost 0.024, 13.5 mm, 3.1 deg at 15 s, still
+    closing in on the goal position; 0.006 when the turns were made in place: the two trips
+    to the centre cost time)."""
     task = goal_set(4, 2)[1]
     result = run_episode(task, EpisodeConfig(seconds=15.0, stop_when_held=False))
     assert "place" in [h.dst for h in result.history]
-    assert result.cost < 0.02, result.summary()
+    assert not result.events and result.cost < 0.035, result.summary()
+    assert np.degrees(result.rotation_error_rad) < 5.0
 
 
 def test_pose_reference_turns_only_in_its_turn_segment():
