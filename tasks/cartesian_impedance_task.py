@@ -61,6 +61,7 @@ class CartesianImpedanceTask(FrameTask):
         self.controller = impedance
         self.singular_damping = float(singular_damping)
         self.wrench = np.zeros(self.dim)  #: last commanded wrench [N; N·m]
+        self._eye = np.eye(self.dim)
 
     def supports(self, formulation: Formulation) -> bool:
         return formulation is Formulation.INVERSE_DYNAMICS
@@ -79,14 +80,16 @@ class CartesianImpedanceTask(FrameTask):
         nv = ctx.layout.nv
         A[:, :nv] = self.J
         Linv = self.task_inertia_inverse(ctx.state)
-        Lam = np.linalg.inv(Linv + self.singular_damping * np.eye(self.dim))
-        self._set_law_inertia(0.5 * (Lam + Lam.T))
+        # one symmetric factorization gives Λ = (Λ⁻¹ + εI)⁻¹ and Λ½ for the damping
+        eigval, eigvec = np.linalg.eigh(Linv + self.singular_damping * self._eye)
+        self._set_law_inertia(1.0 / eigval, eigvec)
         self.wrench = self.wrench_command(ctx.state.t)
         np.matmul(Linv, self.wrench, out=b)
         self.reference = b + self.drift
 
-    def _set_law_inertia(self, Lambda: np.ndarray) -> None:
-        self.impedance.set_inertia(Lambda)
+    def _set_law_inertia(self, eigenvalues: np.ndarray, eigenvectors: np.ndarray) -> None:
+        """Give the law ``Λ = V diag(λ) Vᵀ`` (world-aligned axes)."""
+        self.impedance.set_inertia_eig(eigenvalues, eigenvectors)
 
     def wrench_command(self, t: float) -> np.ndarray:
         """The impedance wrench for this tick's error (subclasses add force control)."""

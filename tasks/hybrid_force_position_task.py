@@ -102,9 +102,9 @@ class HybridForcePositionTask(CartesianImpedanceTask):
         Rt[:3, :3] = Rt[3:, 3:] = self.task_rotation
         return Rt
 
-    def _set_law_inertia(self, Lambda: np.ndarray) -> None:
-        Rt = self._rotation6()  # the law works in task axes
-        self.impedance.set_inertia(Rt.T @ Lambda @ Rt)
+    def _set_law_inertia(self, eigenvalues: np.ndarray, eigenvectors: np.ndarray) -> None:
+        # the law works in task axes: Rtᵀ Λ Rt = (Rtᵀ V) diag(λ) (Rtᵀ V)ᵀ
+        self.impedance.set_inertia_eig(eigenvalues, self._rotation6().T @ eigenvectors)
 
     def wrench_command(self, t: float) -> np.ndarray:
         Rt = self._rotation6()

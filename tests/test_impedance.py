@@ -234,3 +234,36 @@ def test_reset_zeroes_integral():
     np.testing.assert_allclose(imp.integral, [2.0])
     imp.reset()
     np.testing.assert_array_equal(imp.integral, [0.0])
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_set_inertia_eig_equals_set_inertia(seed):
+    """The factored fast path gives the same Λ, damping and wrench as set_inertia(Λ)."""
+    Lambda = _coupled_inertia(seed)
+    eigval, eigvec = np.linalg.eigh(Lambda)
+    a = CartesianImpedance(STIFFNESS)
+    b = CartesianImpedance(STIFFNESS)
+    a.set_inertia(Lambda)
+    b.set_inertia_eig(eigval, eigvec)
+    np.testing.assert_allclose(b.inertia, Lambda, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(b.damping, a.damping, rtol=1e-10, atol=1e-10)
+    e, ed = np.linspace(-0.01, 0.01, 6), np.linspace(0.1, -0.1, 6)
+    np.testing.assert_allclose(b(0.0, e, ed), a(0.0, e, ed), rtol=1e-10, atol=1e-10)
+
+
+@pytest.mark.parametrize(
+    "eigval, eigvec, exc, message",
+    [
+        (np.r_[1.0, 1.0, 1.0, 1.0, 1.0, 0.0], np.eye(6), InvalidInput, "positive definite"),
+        (np.r_[1.0, 1.0, 1.0, 1.0, 1.0, np.nan], np.eye(6), InvalidInput, "positive definite"),
+        (np.ones(5), np.eye(6), InvalidShape, "eigenvalues"),
+        (np.ones(6), np.eye(5), InvalidShape, "eigenvectors"),
+    ],
+)
+def test_bad_inertia_eig_raises_and_changes_nothing(eigval, eigvec, exc, message):
+    law = CartesianImpedance(STIFFNESS)
+    law.set_inertia(_coupled_inertia(0))
+    before = law.damping.copy()
+    with pytest.raises(exc, match=message):
+        law.set_inertia_eig(eigval, eigvec)
+    np.testing.assert_array_equal(law.damping, before)

@@ -230,6 +230,32 @@ class CartesianImpedance:
         if self._damping_diag is None:
             self._damping = None
 
+    def set_inertia_eig(self, eigenvalues: np.ndarray, eigenvectors: np.ndarray) -> None:
+        """Set ``Λ = V diag(λ) Vᵀ`` from its eigendecomposition (the per-tick fast path).
+
+        For a caller that has factored ``Λ`` (or ``Λ⁻¹``) already: ``Λ`` and ``Λ½`` follow
+        without another factorization. ``V (k×k)`` must be orthonormal (as from
+        ``numpy.linalg.eigh``); only ``λ`` is checked.
+
+        Raises:
+            InvalidShape: ``λ`` is not (k,) or ``V`` not (k, k).
+            InvalidInput: an eigenvalue is not finite and > 0 (nothing changes).
+        """
+        lam = np.asarray(eigenvalues, dtype=float)
+        vec = np.asarray(eigenvectors, dtype=float)
+        if lam.shape != (self.dim,):
+            raise InvalidShape("eigenvalues", lam.shape, (self.dim,))
+        if vec.shape != (self.dim, self.dim):
+            raise InvalidShape("eigenvectors", vec.shape, (self.dim, self.dim))
+        if not (np.all(np.isfinite(lam)) and lam.min() > 0.0):
+            raise InvalidInput(
+                f"Lambda must be positive definite, eigenvalues {lam} (a singular configuration?)"
+            )
+        self._inertia = (vec * lam) @ vec.T
+        self._inertia_sqrt = (vec * np.sqrt(lam)) @ vec.T
+        if self._damping_diag is None:
+            self._damping = None
+
     def _current_damping(self) -> np.ndarray:
         if self._damping is None:
             if self._inertia_sqrt is None:
