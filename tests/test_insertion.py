@@ -171,6 +171,10 @@ def test_bad_inputs_name_the_choices(system, geometry):
     with pytest.raises(InvalidInput, match="integral_gain must be <="):
         system.apply_command(Command(home_pose(system), np.full(6, 40.0), np.full(6, 50.0)))
     assert system.command is before  # nothing half-applied
+    with pytest.raises(InvalidInput, match=r"descend_decel_m_s2 must be a finite number > 0.*-1"):
+        make_policy("hybrid", geometry, descend_decel_m_s2=-1.0)
+    with pytest.raises(InvalidInput, match=r"max_hold_s must be a finite number >= 0.*nan"):
+        make_policy("hybrid", geometry, max_hold_s=float("nan"))
 
 
 def _observation(geometry: HoleGeometry, offset_m, t: float = 1.0) -> Observation:

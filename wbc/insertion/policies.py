@@ -255,7 +255,8 @@ class HybridPolicy(Policy):
         inside_stiffness: lateral stiffness in the hole [N/m].
         max_offset_m: clip of the lateral set-point correction on the way down [m] (the
             friction lag after a transfer reaches ~10 mm); search_max_offset_m: the same on
-            the rim and in the hole (15 mm there: the overshoot flips can swing the peg ±8 mm).
+            the rim and in the hole (12 mm: 8 mm left 0.5 mm starts from above at 70 %, 15 mm let
+            the overshoot flips swing the peg ±8 mm).
         search_gain: set-point correction per step on the rim [-].
         flip_fraction, flip_error_m: the overshoot flip above (0 disables it; default error:
             the per-side clearance).
@@ -315,12 +316,32 @@ class HybridPolicy(Policy):
             raise InvalidInput(f"correction_gain must be in (0, 1], got {correction_gain}")
         for name, value in (
             ("transfer_speed_m_s", transfer_speed_m_s),
+            ("transfer_decel_m_s2", transfer_decel_m_s2),
+            ("descend_speed_m_s", descend_speed_m_s),
+            ("descend_decel_m_s2", descend_decel_m_s2),
             ("contact_speed_m_s", contact_speed_m_s),
+            ("soft_speed_m_s", soft_speed_m_s),
             ("push_force_n", push_force_n),
             ("insert_force_n", insert_force_n),
+            ("max_offset_m", max_offset_m),
+            ("search_max_offset_m", search_max_offset_m),
+            ("align_fraction", align_fraction),
+            ("tilt_fraction", tilt_fraction),
         ):
-            if not value > 0:
-                raise InvalidInput(f"{name} must be > 0, got {value}")
+            if not (np.isfinite(value) and value > 0):
+                raise InvalidInput(f"{name} must be a finite number > 0, got {value!r}")
+        for name, value in (
+            ("transfer_lead_m", transfer_lead_m),
+            ("hold_height_m", hold_height_m),
+            ("hover_lead_m", hover_lead_m),
+            ("max_hold_s", max_hold_s),
+            ("predict_s", predict_s),
+            ("gate_predict_s", gate_predict_s),
+            ("descend_gain", descend_gain),
+            ("descend_rotation_gain", descend_rotation_gain),
+        ):
+            if not (np.isfinite(value) and value >= 0):
+                raise InvalidInput(f"{name} must be a finite number >= 0, got {value!r}")
         self.clear_height_m = float(clear_height_m)
         self.transfer_step_m = float(transfer_speed_m_s) * 0.1
         self.transfer_speed_m_s = float(transfer_speed_m_s)
