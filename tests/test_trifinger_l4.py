@@ -1,13 +1,16 @@
 """Level 4 of the TriFinger benchmark: the regrasp decomposition and in-hand turns."""
 
+import mujoco
 import numpy as np
 import pinocchio as pin
 import pytest
 
 from wbc.errors import InvalidInput
+from wbc.models.trifinger import HOME_CONFIGURATION
+from wbc.plant import MujocoPlant
 from wbc.trifinger.benchmark import goal_set
 from wbc.trifinger.controller import Gains
-from wbc.trifinger.episode import EpisodeConfig, run_episode
+from wbc.trifinger.episode import EpisodeConfig, make_scene, run_episode
 from wbc.trifinger.grasp import face_normals_local, plan_grasp
 from wbc.trifinger.primitives import (
     PoseReference,
@@ -68,7 +71,44 @@ def test_turn_aware_grasp_covers_the_faces_the_turn_keeps_horizontal():
     covered = {tuple(n) for n in np.round(normals).astype(int)}
     assert (1, 0, 0) in covered and (-1, 0, 0) in covered
     assert sum(abs(n[1]) for n in np.round(normals).astype(int)) == 1
+    # and of those two the one turning up (+y -> +z): a finger on -y would end under the cube
+    assert (0, 1, 0) in covered and (0, -1, 0) not in covered
     assert face_normals_local().shape == (6, 3)
+
+
+def _settle_on_an_edge(centred: bool) -> tuple[float, float]:
+    """The cube turned 92 deg about x (its local z sideways), on one edge 2 deg off flat,
+    0.6 s without finger torques: (tilt [deg], angle to the 90 deg orientation [deg])."""
+    plant = MujocoPlant(make_scene("cube", centred_object_mass=centred))
+    plant.reset(HOME_CONFIGURATION)
+    r = pin.exp3(np.array([np.radians(92.0), 0.0, 0.0]))
+    q = pin.Quaternion(r)
+    height = 0.0325 * float(np.abs(r[2]).sum()) + 0.0005
+    plant.set_object_pose("object", np.array([0.0, 0.0, height]), np.array([q.w, q.x, q.y, q.z]))
+    for _ in range(600):
+        plant.apply(np.zeros(9))
+        plant.step()
+    rotation = _rotation(plant.object_pose("object")[1])
+    tilt = np.degrees(np.arccos(np.clip(np.max(np.abs(rotation[2])), -1.0, 1.0)))
+    flat = pin.exp3(np.array([np.pi / 2, 0.0, 0.0]))
+    return float(tilt), float(np.degrees(np.linalg.norm(pin.log3(rotation @ flat.T))))
+
+
+def test_centred_object_mass_lets_a_cube_on_its_side_settle_flat():
+    """The scene builder's cube has its centre of mass on the centre of its +z face; with
+    that face sideways it rolls off its edge (measured: 41 deg tilted after 0.6 s), with the
+    centre of mass at the centre it falls back onto the face it stood on (measured 0.05 deg)."""
+    scenes = [make_scene("cube", centred_object_mass=c) for c in (False, True)]
+    ipos = [
+        s.mj_model.body_ipos[mujoco.mj_name2id(s.mj_model, mujoco.mjtObj.mjOBJ_BODY, "cube")]
+        for s in scenes
+    ]
+    np.testing.assert_allclose(ipos[0], [0.0, 0.0, 0.0325], atol=1e-9)
+    np.testing.assert_allclose(ipos[1], 0.0, atol=1e-12)
+    tilt, off = _settle_on_an_edge(centred=True)
+    assert tilt < 0.5 and off < 1.0, (tilt, off)
+    tilt, off = _settle_on_an_edge(centred=False)
+    assert tilt > 10.0, (tilt, off)
 
 
 @pytest.fixture(scope="module")

@@ -63,6 +63,9 @@ _REGRASP_DONE_RAD = 0.05  # a regrasp turn is put down once within this angle [r
 _TURN_CLEARANCE_M = 0.008  # a regrasp turn: the object's corners clear the table by this [m]
 _TURN_HEIGHT_M = 0.07  # level 4: centre height of the object during a central turn [m]
 _CENTRAL_TURN_MIN_RAD = 0.3  # level 4: smaller turns happen on the way to the goal [rad]
+_PLACE_PRESS_M = 0.004  # level 4 Place: the centre target this far below resting height [m]
+_REST_TOL_M = 0.0015  # level 4 Place: resting = centre within this of its resting height [m]
+_REST_TILT_RAD = np.radians(1.0)  # level 4 Place: resting = tilt below this [rad]
 
 
 def level_rotation(rotation: np.ndarray) -> np.ndarray:
@@ -465,12 +468,23 @@ class TriFingerSystem:
         prim = self._current_primitive()
         # put it down with the face that is up now (snap to the nearest face-up orientation)
         down = est.position.copy()
-        half_z = float(np.abs(est.rotation[2]) @ self.ctrl.object_half_sizes)
-        down[2] = half_z + 0.002
+        rotation = prim.rotation
+        if self.level == 4:
+            # level 4: onto the table, the target a little inside it (the object ends resting
+            # flat on its face, pressed down, instead of hanging a few mm above the table on a
+            # corner: let go there, it lands on an edge and rolls onto the next face)
+            rotation = level_rotation(est.rotation)
+            half_z = float(np.abs(rotation[2]) @ self.ctrl.object_half_sizes)
+            down[2] = half_z - _PLACE_PRESS_M
+        else:
+            half_z = float(np.abs(est.rotation[2]) @ self.ctrl.object_half_sizes)
+            down[2] = half_z + 0.002
+        self._place_rest_m = half_z
+        self._resting_since = None
         self._ref = PoseReference(
             np.array([est.position, down]),
             est.rotation,
-            prim.rotation,
+            rotation,
             self.t,
             self.gains.object_speed_mps,
             self.gains.rotation_speed_radps,
@@ -480,4 +494,23 @@ class TriFingerSystem:
         if self._current_primitive().kind == "flip" and self.release_flips:
             # let go at once: lowering it on a hinge of two fingers lets it turn on
             return True
+        if self.level == 4:
+            return self._resting()
         return self._ref.done(self.t) and self.fsm.time_in_state(self.t) > self._ref.duration + 0.3
+
+    def _resting(self) -> bool:
+        """Level 4 Place: the object rests flat on the table (centre within _REST_TOL_M of
+        its resting height, tilt below _REST_TILT_RAD) for 0.1 s after the reference, or the
+        reference ended 1.5 s ago."""
+        if not self._ref.done(self.t):
+            return False
+        est = self.estimator.estimate
+        tilt = float(np.arccos(np.clip(np.max(np.abs(est.rotation[2])), -1.0, 1.0)))
+        flat = est.position[2] < self._place_rest_m + _REST_TOL_M and tilt < _REST_TILT_RAD
+        if not flat:
+            self._resting_since = None
+        elif self._resting_since is None:
+            self._resting_since = self.t
+        if self._resting_since is not None and self.t - self._resting_since >= 0.1:
+            return True
+        return self.fsm.time_in_state(self.t) > self._ref.duration + 1.5

@@ -32,6 +32,7 @@ FINGER_AZIMUTHS_RAD = np.radians([69.2, -50.8, -170.8])
 _FINGER_SIDE_RADIUS_M = 0.19
 _TABLE_CLEARANCE_M = 0.004
 _MOVE_THRESHOLD_M = 0.02
+_DOWN_FACE_PENALTY = 6.0  # turn-aware grasp: extra cost per unit of downward face normal
 
 
 @dataclass(frozen=True)
@@ -97,9 +98,12 @@ def _best_assignment_turned(
 ) -> tuple[float, tuple[int, ...]]:
     """Fingers for ``faces`` minimising the misalignment at the start plus at the end of a
     turn (``n_end`` the (6, 3) face normals then), plus 2·|n_z| of each face at the end (a
-    face turning up or down is hard to hold)."""
+    face turning up or down is hard to hold) and 6·max(0, −n_z) more for a face turning down
+    (its finger ends under the object: the cube slides down off it, or sits on it when put
+    down and tumbles when let go; a finger on a face turning up ends pressing on the top)."""
     nxy_end = n_end[:, :2] / np.maximum(np.linalg.norm(n_end[:, :2], axis=1, keepdims=True), 1e-9)
-    vertical = 2.0 * float(np.sum(np.abs(n_end[faces, 2])))
+    nz = n_end[faces, 2]
+    vertical = float(np.sum(2.0 * np.abs(nz) + _DOWN_FACE_PENALTY * np.maximum(-nz, 0.0)))
     best = (np.inf, ())
     for fingers in itertools.permutations(range(3), len(faces)):
         f = list(fingers)
