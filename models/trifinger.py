@@ -326,6 +326,10 @@ def build_trifinger(
             name=object,
             pos=list(object_position),
             mass=mass,
+            # the inertial frame at the box centre: without ipos the compiler puts it at the
+            # body position (the centre of mass 32.5 mm off, on a face of the cube)
+            ipos=[0.0, 0.0, 0.0],
+            iquat=[1.0, 0.0, 0.0, 0.0],
             inertia=inertia.tolist(),
             explicitinertial=True,
         )
