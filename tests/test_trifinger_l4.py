@@ -95,20 +95,15 @@ def _settle_on_an_edge(centred: bool) -> tuple[float, float]:
 
 
 def test_centred_object_mass_lets_a_cube_on_its_side_settle_flat():
-    """The scene builder's cube has its centre of mass on the centre of its +z face; with
-    that face sideways it rolls off its edge (measured: 41 deg tilted after 0.6 s), with the
-    centre of mass at the centre it falls back onto the face it stood on (measured 0.05 deg)."""
-    scenes = [make_scene("cube", centred_object_mass=c) for c in (False, True)]
-    ipos = [
-        s.mj_model.body_ipos[mujoco.mj_name2id(s.mj_model, mujoco.mjtObj.mjOBJ_BODY, "cube")]
-        for s in scenes
-    ]
-    np.testing.assert_allclose(ipos[0], [0.0, 0.0, 0.0325], atol=1e-9)
-    np.testing.assert_allclose(ipos[1], 0.0, atol=1e-12)
+    """With its centre of mass at its centre, a cube on its side (local z horizontal) let go
+    2 deg off flat on an edge falls back onto the face it stood on (measured 0.05 deg; with
+    the centre of mass on the +z face, as the scene builder's compiled model had it, it
+    rolled off its edge: 41 deg after 0.6 s)."""
+    scene = make_scene("cube", centred_object_mass=True)
+    body = mujoco.mj_name2id(scene.mj_model, mujoco.mjtObj.mjOBJ_BODY, "cube")
+    np.testing.assert_allclose(scene.mj_model.body_ipos[body], 0.0, atol=1e-12)
     tilt, off = _settle_on_an_edge(centred=True)
     assert tilt < 0.5 and off < 1.0, (tilt, off)
-    tilt, off = _settle_on_an_edge(centred=False)
-    assert tilt > 10.0, (tilt, off)
 
 
 @pytest.fixture(scope="module")

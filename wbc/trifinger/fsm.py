@@ -39,8 +39,14 @@ from wbc.models.trifinger import HOME_CONFIGURATION
 from .benchmark import Pose
 from .controller import Gains, GraspMode, TriFingerController
 from .estimator import ObjectEstimator
-from .grasp import GraspPlan, plan_grasp
-from .primitives import MinJerk, PoseReference, Primitive, decompose_rotation, regrasp_rotation
+from .grasp import GraspPlan, finger_directions, plan_grasp
+from .primitives import (
+    MinJerk,
+    PoseReference,
+    Primitive,
+    decompose_rotation,
+    regrasp_rotation,
+)
 
 __all__ = ["TriFingerSystem", "STATES", "ROTATION_STRATEGIES"]
 
@@ -63,6 +69,9 @@ _REGRASP_DONE_RAD = 0.05  # a regrasp turn is put down once within this angle [r
 _TURN_CLEARANCE_M = 0.008  # a regrasp turn: the object's corners clear the table by this [m]
 _TURN_HEIGHT_M = 0.07  # level 4: centre height of the object during a central turn [m]
 _CENTRAL_TURN_MIN_RAD = 0.3  # level 4: smaller turns happen on the way to the goal [rad]
+_CARRY_COS = 0.0  # level 4: a grasp face turned further from its finger: carry it first [-]
+_CARRY_M = 0.04  # level 4: ... unless the object is this close to the turn point [m]
+_CARRY_DONE_M = 0.005  # level 4: a carry ends within this of its position [m]
 _PLACE_PRESS_M = 0.004  # level 4 Place: the centre target this far below resting height [m]
 _REST_TOL_M = 0.0015  # level 4 Place: resting = centre within this of its resting height [m]
 _REST_TILT_RAD = np.radians(1.0)  # level 4 Place: resting = tilt below this [rad]
@@ -225,6 +234,13 @@ class TriFingerSystem:
                 mid, _, _ = regrasp_rotation(
                     start, self.goal_rotation, max_turn_rad=self.max_in_hand_rad
                 )
+                if mid is not None and self._turn_aware_grasp():
+                    if self._carry_first(mid):
+                        # a face out of reach here: carry it to the turn point's foot first,
+                        # put it down there and grasp it again for the turn
+                        centre = np.array(self.turn_point_m, dtype=float)
+                        foot = np.r_[centre[:2], est.position[2]]
+                        self.primitives.append(Primitive("carry", foot, start, None, True))
                 if mid is not None:
                     # turn just clear of the table where it is, put it down face-up, let go
                     z = float(np.linalg.norm(self.ctrl.object_half_sizes)) + _TURN_CLEARANCE_M
@@ -240,6 +256,27 @@ class TriFingerSystem:
             self.primitives.append(Primitive("goal", self.goal.position, rotation, None, False))
         else:
             self.primitives = [Primitive("goal", self.goal.position, est.rotation, None, False)]
+
+    def _carry_first(self, mid: np.ndarray) -> bool:
+        """Level 4 regrasp, central turn: the turn-aware grasp for ``mid`` needs a face turned
+        away from its finger (cos below _CARRY_COS) and the object is more than _CARRY_M from
+        the turn point (the fingers reach more faces near the arena centre)."""
+        if not self._central_turn():
+            return False
+        est = self.estimator.estimate
+        if np.linalg.norm(est.position[:2] - np.asarray(self.turn_point_m[:2])) < _CARRY_M:
+            return False
+        plan = plan_grasp(
+            self.ctrl.object_half_sizes,
+            est.position,
+            est.rotation,
+            tip_radius=self.ctrl.tip_radius,
+            final_rotation=mid,
+        )
+        n = plan.normals_world(est.rotation)[:, :2]
+        n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-9)
+        d = finger_directions(est.position)[list(plan.fingers)]
+        return bool(np.min(np.sum(n * d, axis=1)) < _CARRY_COS)
 
     # ------------------------------------------------------------------ states
     def _enter_reset(self, _ctx=None) -> None:
@@ -456,7 +493,11 @@ class TriFingerSystem:
             return False
         est = self.estimator.estimate
         err = np.linalg.norm(pin.log3(prim.rotation @ est.rotation.T))
-        if prim.kind == "turn":  # a regrasp turn: the whole reference, then within 0.05 rad
+        if prim.kind == "carry":  # the whole reference, then within _CARRY_DONE_M
+            pos_err = float(np.linalg.norm(prim.position - est.position))
+            if self._ref.done(self.t) and pos_err < _CARRY_DONE_M:
+                return True
+        elif prim.kind == "turn":  # a regrasp turn: the whole reference, then within 0.05 rad
             if self._ref.done(self.t) and err < _REGRASP_DONE_RAD:
                 return True
         elif err < _TURN_DONE_RAD:

@@ -25,7 +25,13 @@ import numpy as np
 
 from wbc.errors import InvalidInput
 
-__all__ = ["GraspPlan", "plan_grasp", "FINGER_AZIMUTHS_RAD", "face_normals_local"]
+__all__ = [
+    "GraspPlan",
+    "plan_grasp",
+    "FINGER_AZIMUTHS_RAD",
+    "face_normals_local",
+    "finger_directions",
+]
 
 #: azimuth of each finger's knee (lower-link joint) at the home posture: its side of the arena [rad]
 FINGER_AZIMUTHS_RAD = np.radians([69.2, -50.8, -170.8])
@@ -33,6 +39,10 @@ _FINGER_SIDE_RADIUS_M = 0.19
 _TABLE_CLEARANCE_M = 0.004
 _MOVE_THRESHOLD_M = 0.02
 _DOWN_FACE_PENALTY = 6.0  # turn-aware grasp: extra cost per unit of downward face normal
+_AWAY_FACE_PENALTY = 4.0  # turn-aware grasp: extra cost per unit of cos below _AWAY_COS
+_AWAY_COS = 0.3  # turn-aware grasp: a face normal this aligned with its finger's side is fine
+_BEHIND_FACE_PENALTY = 12.0  # turn-aware grasp: more per unit of cos below _BEHIND_COS
+_BEHIND_COS = -0.1  # turn-aware grasp: a face turned this far from its finger: out of reach
 
 
 @dataclass(frozen=True)
@@ -45,6 +55,7 @@ class GraspPlan:
         normals_local: (n, 3) outward face normals, object frame.
         points_local: (n, 3) contact points on the faces [m], object frame.
         tips_local: (n, 3) fingertip centres at contact [m] (point + tip_radius · normal).
+        cost: the placement's misalignment cost [-] (lower is better; see :func:`plan_grasp`).
     """
 
     fingers: tuple[int, ...]
@@ -52,6 +63,7 @@ class GraspPlan:
     normals_local: np.ndarray
     points_local: np.ndarray
     tips_local: np.ndarray
+    cost: float = 0.0
 
     def tips_world(self, position: np.ndarray, rotation: np.ndarray) -> np.ndarray:
         """(n, 3) fingertip centres at contact in the world [m] for an object pose."""
@@ -68,7 +80,7 @@ def face_normals_local() -> np.ndarray:
     return np.array([eye[0], -eye[0], eye[1], -eye[1], eye[2], -eye[2]])
 
 
-def _finger_directions(position: np.ndarray) -> np.ndarray:
+def finger_directions(position: np.ndarray) -> np.ndarray:
     """(3, 2) unit directions in the table plane from the object towards each finger's side."""
     sides = _FINGER_SIDE_RADIUS_M * np.column_stack(
         [np.cos(FINGER_AZIMUTHS_RAD), np.sin(FINGER_AZIMUTHS_RAD)]
@@ -100,14 +112,21 @@ def _best_assignment_turned(
     turn (``n_end`` the (6, 3) face normals then), plus 2·|n_z| of each face at the end (a
     face turning up or down is hard to hold) and 6·max(0, −n_z) more for a face turning down
     (its finger ends under the object: the cube slides down off it, or sits on it when put
-    down and tumbles when let go; a finger on a face turning up ends pressing on the top)."""
+    down and tumbles when let go; a finger on a face turning up ends pressing on the top),
+    plus 4·max(0, 0.3 − cos) + 12·max(0, −0.1 − cos) of each face whose normal at the start
+    points away from its finger's side (cos of the angle between them; such a face is often
+    out of reach)."""
     nxy_end = n_end[:, :2] / np.maximum(np.linalg.norm(n_end[:, :2], axis=1, keepdims=True), 1e-9)
     nz = n_end[faces, 2]
     vertical = float(np.sum(2.0 * np.abs(nz) + _DOWN_FACE_PENALTY * np.maximum(-nz, 0.0)))
     best = (np.inf, ())
     for fingers in itertools.permutations(range(3), len(faces)):
         f = list(fingers)
-        c = float(np.sum(1.0 - np.sum(nxy_start[faces] * dir_start[f], axis=1)))
+        cos_start = np.sum(nxy_start[faces] * dir_start[f], axis=1)
+        c = float(np.sum(1.0 - cos_start))
+        # a face turned away from its finger at the start is often out of its reach
+        c += _AWAY_FACE_PENALTY * float(np.sum(np.maximum(_AWAY_COS - cos_start, 0.0)))
+        c += _BEHIND_FACE_PENALTY * float(np.sum(np.maximum(_BEHIND_COS - cos_start, 0.0)))
         c += float(np.sum(1.0 - np.sum(nxy_end[faces] * dir_end[f], axis=1)))
         if c + vertical < best[0]:
             best = (c + vertical, fingers)
@@ -171,11 +190,11 @@ def plan_grasp(
     nxy = normals_w[:, :2] / np.maximum(
         np.linalg.norm(normals_w[:, :2], axis=1, keepdims=True), 1e-9
     )
-    directions = _finger_directions(position)
+    directions = finger_directions(position)
     if goal_position is not None and not keep_goal_face_free:
         # the fingers must reach the faces at the start and at the goal: match them to the
         # mean of the two directions
-        directions = directions + _finger_directions(np.asarray(goal_position, dtype=float))
+        directions = directions + finger_directions(np.asarray(goal_position, dtype=float))
         directions /= np.linalg.norm(directions, axis=1, keepdims=True)
     axis_of = np.abs(normals).argmax(axis=1)
 
@@ -210,9 +229,9 @@ def plan_grasp(
     turned = None
     if final_rotation is not None and rotation_axis is None:
         turned = normals @ np.asarray(final_rotation, dtype=float).T
-        dir_start = _finger_directions(position)
+        dir_start = finger_directions(position)
         end = position if goal_position is None else np.asarray(goal_position, dtype=float)
-        dir_end = _finger_directions(end)
+        dir_end = finger_directions(end)
     best = (np.inf, (), [])
     for faces in candidates:
         if turned is None:
@@ -221,7 +240,7 @@ def plan_grasp(
             c, fingers = _best_assignment_turned(faces, nxy, dir_start, turned, dir_end)
         if c < best[0]:
             best = (c, fingers, faces)
-    _, fingers, faces = best
+    cost, fingers, faces = best
     order = np.argsort(fingers)  # keep the fingers in index order
     fingers = tuple(int(fingers[k]) for k in order)
     faces = [faces[k] for k in order]
@@ -246,4 +265,4 @@ def plan_grasp(
         points_local[k] += shift * in_face
     tips_local = points_local + tip_radius * n_local
     resting = tuple(i for i in range(3) if i not in fingers)
-    return GraspPlan(fingers, resting, n_local, points_local, tips_local)
+    return GraspPlan(fingers, resting, n_local, points_local, tips_local, float(cost))
