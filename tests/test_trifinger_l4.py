@@ -76,10 +76,10 @@ def test_turn_aware_grasp_covers_the_faces_the_turn_keeps_horizontal():
     assert face_normals_local().shape == (6, 3)
 
 
-def _settle_on_an_edge(centred: bool) -> tuple[float, float]:
+def _settle_on_an_edge() -> tuple[float, float]:
     """The cube turned 92 deg about x (its local z sideways), on one edge 2 deg off flat,
     0.6 s without finger torques: (tilt [deg], angle to the 90 deg orientation [deg])."""
-    plant = MujocoPlant(make_scene("cube", centred_object_mass=centred))
+    plant = MujocoPlant(make_scene("cube"))
     plant.reset(HOME_CONFIGURATION)
     r = pin.exp3(np.array([np.radians(92.0), 0.0, 0.0]))
     q = pin.Quaternion(r)
@@ -99,10 +99,10 @@ def test_centred_object_mass_lets_a_cube_on_its_side_settle_flat():
     2 deg off flat on an edge falls back onto the face it stood on (measured 0.05 deg; with
     the centre of mass on the +z face, as the scene builder's compiled model had it, it
     rolled off its edge: 41 deg after 0.6 s)."""
-    scene = make_scene("cube", centred_object_mass=True)
+    scene = make_scene("cube")
     body = mujoco.mj_name2id(scene.mj_model, mujoco.mjtObj.mjOBJ_BODY, "cube")
     np.testing.assert_allclose(scene.mj_model.body_ipos[body], 0.0, atol=1e-12)
-    tilt, off = _settle_on_an_edge(centred=True)
+    tilt, off = _settle_on_an_edge()
     assert tilt < 0.5 and off < 1.0, (tilt, off)
 
 

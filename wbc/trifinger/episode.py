@@ -12,7 +12,6 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-import mujoco
 import numpy as np
 
 from wbc.camera import TRIFINGER_CAMERA, ObjectPoseCamera
@@ -34,42 +33,17 @@ _SCENES: dict[tuple, object] = {}
 NOSLIP_ITERATIONS = 4
 
 
-def make_scene(
-    object_name: str = "cube",
-    noslip_iterations: int = NOSLIP_ITERATIONS,
-    centred_object_mass: bool = False,
-):
+def make_scene(object_name: str = "cube", noslip_iterations: int = NOSLIP_ITERATIONS):
     """The TriFinger scene with ``object_name`` (built once per process and cached).
 
     ``noslip_iterations`` is set on the compiled MuJoCo model (``opt.noslip_iterations``).
-    ``centred_object_mass``: the object's centre of mass moved to its geometric centre
-    (:func:`_centre_object_mass`; the builder's model has it on a face).
     """
-    key = (object_name, int(noslip_iterations), bool(centred_object_mass))
+    key = (object_name, int(noslip_iterations))
     if key not in _SCENES:
         scene = build_trifinger(object_name)
         scene.mj_model.opt.noslip_iterations = int(noslip_iterations)
-        if centred_object_mass:
-            _centre_object_mass(scene)
         _SCENES[key] = scene
     return _SCENES[key]
-
-
-def _centre_object_mass(scene) -> None:
-    """Put the object's centre of mass at its geometric centre in the compiled MuJoCo model.
-
-    The scene builder's object body comes out of ``spec.compile()`` with its inertial frame at
-    the body's initial position (``body_ipos`` = ``body_pos``: the cube's centre of mass on the
-    centre of one face, 32.5 mm off), while the controller's model (and the benchmark's) is a
-    uniform box. Such a cube held with that face sideways needs 0.03 N·m more than the QP
-    plans, and put down with it sideways it rolls onto the next face.
-    """
-    name = scene.objects.get("object") if scene.objects else None
-    if name is None:
-        return
-    model = scene.mj_model
-    body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name)
-    model.body_ipos[body] = 0.0
 
 
 @dataclass
@@ -89,9 +63,6 @@ class EpisodeConfig:
         rotation_strategy: level 4, ``"regrasp"``, ``"direct"`` or ``"decompose"`` (see
             :data:`~wbc.trifinger.fsm.ROTATION_STRATEGIES`); max_in_hand_rad: the largest
             turn of the direct strategy [rad].
-        centred_object_mass: the plant's object with its centre of mass at its centre (the
-            scene builder puts it on the centre of a face, 32.5 mm off for the cube); None:
-            at level 4 only (levels 1-3 were measured and tuned on the builder's model).
     """
 
     object: str = "cube"
@@ -106,7 +77,6 @@ class EpisodeConfig:
     record: bool = True
     rotation_strategy: str = "regrasp"
     max_in_hand_rad: float = 1.8
-    centred_object_mass: bool | None = None
 
 
 @dataclass
@@ -188,9 +158,7 @@ def run_episode(
         raise InvalidInput(f"unknown camera {config.camera!r}; valid: ['ideal', 'noisy']")
     if not (np.isfinite(config.seconds) and config.seconds > 0):
         raise InvalidInput(f"seconds must be > 0, got {config.seconds!r}")
-    centred = config.centred_object_mass
-    centred = task.level == 4 if centred is None else bool(centred)
-    scene = make_scene(config.object, centred_object_mass=centred)
+    scene = make_scene(config.object)
     plant = MujocoPlant(scene)
     plant.reset(HOME_CONFIGURATION)
     plant.set_object_pose("object", task.start.position, task.start.quaternion)

@@ -40,7 +40,7 @@ _TABLE_CLEARANCE_M = 0.004
 _MOVE_THRESHOLD_M = 0.02
 _DOWN_FACE_PENALTY = 6.0  # turn-aware grasp: extra cost per unit of downward face normal
 _AWAY_FACE_PENALTY = 4.0  # turn-aware grasp: extra cost per unit of cos below _AWAY_COS
-_AWAY_COS = 0.3  # turn-aware grasp: a face normal this aligned with its finger's side is fine
+_AWAY_COS = 0.5  # turn-aware grasp: a face normal this aligned with its finger's side is fine
 _BEHIND_FACE_PENALTY = 12.0  # turn-aware grasp: more per unit of cos below _BEHIND_COS
 _BEHIND_COS = -0.1  # turn-aware grasp: a face turned this far from its finger: out of reach
 
@@ -113,7 +113,7 @@ def _best_assignment_turned(
     face turning up or down is hard to hold) and 6·max(0, −n_z) more for a face turning down
     (its finger ends under the object: the cube slides down off it, or sits on it when put
     down and tumbles when let go; a finger on a face turning up ends pressing on the top),
-    plus 4·max(0, 0.3 − cos) + 12·max(0, −0.1 − cos) of each face whose normal at the start
+    plus 4·max(0, 0.5 − cos) + 12·max(0, −0.1 − cos) of each face whose normal at the start
     points away from its finger's side (cos of the angle between them; such a face is often
     out of reach)."""
     nxy_end = n_end[:, :2] / np.maximum(np.linalg.norm(n_end[:, :2], axis=1, keepdims=True), 1e-9)
