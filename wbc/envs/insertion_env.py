@@ -39,6 +39,7 @@ from wbc.insertion import (
     run_reset,
     sample_start,
 )
+from wbc.insertion.policies import require_finite
 
 try:  # gymnasium is an optional extra (pip install wbc[rl])
     import gymnasium as gym
@@ -105,14 +106,14 @@ class PandaInsertionEnv(gym.Env):
             raise InvalidInput(
                 f"unknown reset_mode {reset_mode!r}; valid choices: {list(_RESET_MODES)}"
             )
-        for name, value in (
-            ("time_limit_s", time_limit_s),
-            ("force_limit_n", force_limit_n),
-            ("max_offset_m", max_offset_m),
-            ("max_rotation_rad", max_rotation_rad),
-        ):
-            if not (np.isfinite(value) and value > 0):
-                raise InvalidInput(f"{name} must be > 0, got {value!r}")
+        require_finite(
+            {
+                "time_limit_s": time_limit_s,
+                "force_limit_n": force_limit_n,
+                "max_offset_m": max_offset_m,
+                "max_rotation_rad": max_rotation_rad,
+            }
+        )
         self.system = InsertionSystem(clearance_mm, force_noise_std_n=force_noise_std_n)
         self.geometry = HoleGeometry.of(self.system)
         self.scenario = scenario

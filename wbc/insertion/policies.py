@@ -47,6 +47,7 @@ __all__ = [
     "ResetPolicy",
     "POLICIES",
     "make_policy",
+    "require_finite",
 ]
 
 ROTATION_STIFFNESS = 50.0  # [N·m/rad]
@@ -81,6 +82,15 @@ class HoleGeometry:
     def gap(self) -> float:
         """Per-side clearance [m]."""
         return self.hole_half - self.peg_half
+
+
+def require_finite(values: dict[str, float], *, allow_zero: bool = False) -> None:
+    """Raise :class:`InvalidInput` naming the first of ``values`` (name -> number) that is not
+    finite and > 0 (``allow_zero``: >= 0)."""
+    for name, value in values.items():
+        if not (np.isfinite(value) and (value >= 0 if allow_zero else value > 0)):
+            bound = ">= 0" if allow_zero else "> 0"
+            raise InvalidInput(f"{name} must be a finite number {bound}, got {value!r}")
 
 
 class Policy(ABC):
@@ -162,9 +172,7 @@ class VariableStiffnessPolicy(Policy):
             raise InvalidInput(
                 f"need 0 <= k_min <= k_max <= {STIFFNESS_MAX[0]} N/m, got {k_min}, {k_max}"
             )
-        for name, value in (("ramp_m", ramp_m), ("f_lim", f_lim), ("dk", dk)):
-            if not value > 0:
-                raise InvalidInput(f"{name} must be > 0, got {value}")
+        require_finite({"ramp_m": ramp_m, "f_lim": f_lim, "dk": dk})
         self.k_min, self.k_max, self.ramp_m = float(k_min), float(k_max), float(ramp_m)
         self.f_lim, self.dk = float(f_lim), float(dk)
         self.integral_gain = PID_INTEGRAL_GAIN.copy() if integral else np.zeros(6)
@@ -314,34 +322,35 @@ class HybridPolicy(Policy):
         super().__init__(geometry)
         if not 0.0 < correction_gain <= 1.0:
             raise InvalidInput(f"correction_gain must be in (0, 1], got {correction_gain}")
-        for name, value in (
-            ("transfer_speed_m_s", transfer_speed_m_s),
-            ("transfer_decel_m_s2", transfer_decel_m_s2),
-            ("descend_speed_m_s", descend_speed_m_s),
-            ("descend_decel_m_s2", descend_decel_m_s2),
-            ("contact_speed_m_s", contact_speed_m_s),
-            ("soft_speed_m_s", soft_speed_m_s),
-            ("push_force_n", push_force_n),
-            ("insert_force_n", insert_force_n),
-            ("max_offset_m", max_offset_m),
-            ("search_max_offset_m", search_max_offset_m),
-            ("align_fraction", align_fraction),
-            ("tilt_fraction", tilt_fraction),
-        ):
-            if not (np.isfinite(value) and value > 0):
-                raise InvalidInput(f"{name} must be a finite number > 0, got {value!r}")
-        for name, value in (
-            ("transfer_lead_m", transfer_lead_m),
-            ("hold_height_m", hold_height_m),
-            ("hover_lead_m", hover_lead_m),
-            ("max_hold_s", max_hold_s),
-            ("predict_s", predict_s),
-            ("gate_predict_s", gate_predict_s),
-            ("descend_gain", descend_gain),
-            ("descend_rotation_gain", descend_rotation_gain),
-        ):
-            if not (np.isfinite(value) and value >= 0):
-                raise InvalidInput(f"{name} must be a finite number >= 0, got {value!r}")
+        require_finite(
+            {
+                "transfer_speed_m_s": transfer_speed_m_s,
+                "transfer_decel_m_s2": transfer_decel_m_s2,
+                "descend_speed_m_s": descend_speed_m_s,
+                "descend_decel_m_s2": descend_decel_m_s2,
+                "contact_speed_m_s": contact_speed_m_s,
+                "soft_speed_m_s": soft_speed_m_s,
+                "push_force_n": push_force_n,
+                "insert_force_n": insert_force_n,
+                "max_offset_m": max_offset_m,
+                "search_max_offset_m": search_max_offset_m,
+                "align_fraction": align_fraction,
+                "tilt_fraction": tilt_fraction,
+            }
+        )
+        require_finite(
+            {
+                "transfer_lead_m": transfer_lead_m,
+                "hold_height_m": hold_height_m,
+                "hover_lead_m": hover_lead_m,
+                "max_hold_s": max_hold_s,
+                "predict_s": predict_s,
+                "gate_predict_s": gate_predict_s,
+                "descend_gain": descend_gain,
+                "descend_rotation_gain": descend_rotation_gain,
+            },
+            allow_zero=True,
+        )
         self.clear_height_m = float(clear_height_m)
         self.transfer_step_m = float(transfer_speed_m_s) * 0.1
         self.transfer_speed_m_s = float(transfer_speed_m_s)
