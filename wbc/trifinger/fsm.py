@@ -47,6 +47,7 @@ from .primitives import (
     decompose_rotation,
     regrasp_rotation,
 )
+from .reach import FingerReach
 
 __all__ = ["TriFingerSystem", "STATES", "ROTATION_STRATEGIES"]
 
@@ -72,6 +73,7 @@ _CENTRAL_TURN_MIN_RAD = 0.3  # level 4: smaller turns happen on the way to the g
 _CARRY_COS = 0.2  # level 4: a grasp face turned further from its finger: carry it first [-]
 _CARRY_M = 0.04  # level 4: ... unless the object is this close to the turn point [m]
 _CARRY_DONE_M = 0.005  # level 4: a carry ends within this of its position [m]
+_SLIDE_PRESS_M = 0.003  # level 4 centring slide: the centre target this far down [m]
 _PLACE_PRESS_M = 0.004  # level 4 Place: the centre target this far below resting height [m]
 _REST_TOL_M = 0.0015  # level 4 Place: resting = centre within this of its resting height [m]
 _REST_TILT_RAD = np.radians(1.0)  # level 4 Place: resting = tilt below this [rad]
@@ -152,6 +154,10 @@ class TriFingerSystem:
         pin.framesForwardKinematics(model, self._data, HOME_CONFIGURATION)
         self.home_tips = np.array([self._data.oMf[f].translation.copy() for f in self._tip_ids])
         self.tips = self.home_tips.copy()
+        #: level 4: fingertip reachability (IK from the current configuration) in the placement
+        self.reach_check = True
+        self._finger_reach = FingerReach(model, self._tip_ids)
+        self._q = HOME_CONFIGURATION.copy()
         self.tip_velocities = np.zeros((3, 3))
         self.touch = np.zeros(3)
         self.t = 0.0
@@ -184,6 +190,7 @@ class TriFingerSystem:
     def step(self, t: float, q: np.ndarray, v: np.ndarray, sensors: dict, camera) -> np.ndarray:
         """One control tick: estimate, state machine, QP. Returns the torques (9,) [N·m]."""
         self.t = t
+        self._q = q
         m, d = self._model, self._data
         pin.forwardKinematics(m, d, q, v)
         pin.updateFramePlacements(m, d)
@@ -230,7 +237,13 @@ class TriFingerSystem:
             # one grasp: along the geodesic to the goal orientation, at most max_in_hand_rad
             self.primitives = []
             start = est.rotation
-            if self.rotation_strategy == "regrasp":
+            if self._needs_centring():
+                # no finger placement reachable where it lies (at the arena edge): two fingers
+                # carry it towards the arena centre first, put it down there, grasp it again
+                centre = np.array(self.turn_point_m, dtype=float)
+                foot = np.r_[centre[:2], est.position[2]]
+                self.primitives.append(Primitive("centre", foot, start, None, True))
+            elif self.rotation_strategy == "regrasp":
                 mid, _, _ = regrasp_rotation(
                     start, self.goal_rotation, max_turn_rad=self.max_in_hand_rad
                 )
@@ -256,6 +269,32 @@ class TriFingerSystem:
             self.primitives.append(Primitive("goal", self.goal.position, rotation, None, False))
         else:
             self.primitives = [Primitive("goal", self.goal.position, est.rotation, None, False)]
+
+    def _reach_fn(self):
+        """Level 4: ``reach(finger, points)`` for :func:`plan_grasp` (IK from the current
+        configuration), or None."""
+        if self.level != 4 or not self.reach_check:
+            return None
+        return lambda i, points: self._finger_reach.residuals(self._q, i, points)
+
+    def _needs_centring(self) -> bool:
+        """Level 4: no three-finger placement is reachable at the object's pose and it lies
+        more than _CARRY_M from the turn point."""
+        reach = self._reach_fn()
+        if reach is None:
+            return False
+        est = self.estimator.estimate
+        if np.linalg.norm(est.position[:2] - np.asarray(self.turn_point_m[:2])) < _CARRY_M:
+            return False
+        plan = plan_grasp(
+            self.ctrl.object_half_sizes,
+            est.position,
+            est.rotation,
+            tip_radius=self.ctrl.tip_radius,
+            n_fingers=3,
+            reach=reach,
+        )
+        return plan.unreachable > 0
 
     def _carry_first(self, mid: np.ndarray) -> bool:
         """Level 4 regrasp, central turn: the turn-aware grasp for ``mid`` needs a face turned
@@ -360,6 +399,8 @@ class TriFingerSystem:
             tip_radius=self.ctrl.tip_radius,
             turn=None if prim.axis is None else prim.rotation @ est.rotation.T,
             final_rotation=prim.rotation if self._turn_aware_grasp() else None,
+            n_fingers=2 if prim.kind == "centre" else None,
+            reach=self._reach_fn(),
         )
         at_face = self._pregrasp()
         top = est.position[2] + float(np.max(np.abs(est.rotation) @ self.ctrl.object_half_sizes))
@@ -435,7 +476,12 @@ class TriFingerSystem:
         rotation = prim.rotation if self.level == 4 else level_rotation(est.rotation)
         turn = float(np.linalg.norm(pin.log3(rotation @ est.rotation.T)))
         turn_segment = None
-        if self._central_turn() and turn > _CENTRAL_TURN_MIN_RAD:
+        if prim.kind == "centre":
+            # two fingers (a hinge through their contacts): slide it along the table, pressed
+            # down a little (the table keeps it from swinging about the hinge)
+            waypoints = [est.position, np.r_[position[:2], est.position[2] - _SLIDE_PRESS_M]]
+            rotation = est.rotation
+        elif self._central_turn() and turn > _CENTRAL_TURN_MIN_RAD:
             # up where it is, over to the turn point, turn there (the fingers have the most
             # torque to spare near the arena centre), then on to the goal
             centre = np.array(self.turn_point_m, dtype=float)
@@ -493,7 +539,7 @@ class TriFingerSystem:
             return False
         est = self.estimator.estimate
         err = np.linalg.norm(pin.log3(prim.rotation @ est.rotation.T))
-        if prim.kind == "carry":  # the whole reference, then within _CARRY_DONE_M
+        if prim.kind in ("carry", "centre"):  # the whole reference, then within _CARRY_DONE_M
             pos_err = float(np.linalg.norm(prim.position - est.position))
             if self._ref.done(self.t) and pos_err < _CARRY_DONE_M:
                 return True

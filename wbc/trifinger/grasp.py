@@ -19,6 +19,7 @@ Contact points are face centres, raised where needed so that the fingertip spher
 from __future__ import annotations
 
 import itertools
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -43,6 +44,9 @@ _AWAY_FACE_PENALTY = 4.0  # turn-aware grasp: extra cost per unit of cos below _
 _AWAY_COS = 0.5  # turn-aware grasp: a face normal this aligned with its finger's side is fine
 _BEHIND_FACE_PENALTY = 12.0  # turn-aware grasp: more per unit of cos below _BEHIND_COS
 _BEHIND_COS = -0.1  # turn-aware grasp: a face turned this far from its finger: out of reach
+_UNREACHABLE_PENALTY = 100.0  # with ``reach``: extra cost of a finger that cannot reach its face
+_REACH_TOL_M = 0.004  # with ``reach``: a point is reachable when the IK ends this close [m]
+_PREGRASP_M = 0.025  # with ``reach``: the pre-grasp point this far off the face is checked too [m]
 
 
 @dataclass(frozen=True)
@@ -56,6 +60,8 @@ class GraspPlan:
         points_local: (n, 3) contact points on the faces [m], object frame.
         tips_local: (n, 3) fingertip centres at contact [m] (point + tip_radius · normal).
         cost: the placement's misalignment cost [-] (lower is better; see :func:`plan_grasp`).
+        unreachable: how many of the fingers cannot reach their contact or pre-grasp point
+            (0 unless :func:`plan_grasp` was given ``reach``).
     """
 
     fingers: tuple[int, ...]
@@ -64,6 +70,7 @@ class GraspPlan:
     points_local: np.ndarray
     tips_local: np.ndarray
     cost: float = 0.0
+    unreachable: int = 0
 
     def tips_world(self, position: np.ndarray, rotation: np.ndarray) -> np.ndarray:
         """(n, 3) fingertip centres at contact in the world [m] for an object pose."""
@@ -90,12 +97,14 @@ def finger_directions(position: np.ndarray) -> np.ndarray:
 
 
 def _best_assignment(
-    faces: list[int], normals_xy: np.ndarray, directions: np.ndarray
+    faces: list[int], normals_xy: np.ndarray, directions: np.ndarray, penalty: np.ndarray
 ) -> tuple[float, tuple[int, ...]]:
-    """Fingers for ``faces`` (in order) minimising Σ (1 − cos) misalignment."""
+    """Fingers for ``faces`` (in order) minimising Σ (1 − cos) misalignment (+ ``penalty``
+    (6, 3) of each face-finger pair)."""
     best = (np.inf, ())
     for fingers in itertools.permutations(range(3), len(faces)):
         c = float(np.sum(1.0 - np.sum(normals_xy[faces] * directions[list(fingers)], axis=1)))
+        c += float(np.sum(penalty[faces, list(fingers)]))
         if c < best[0]:
             best = (c, fingers)
     return best
@@ -107,6 +116,7 @@ def _best_assignment_turned(
     dir_start: np.ndarray,
     n_end: np.ndarray,
     dir_end: np.ndarray,
+    penalty: np.ndarray,
 ) -> tuple[float, tuple[int, ...]]:
     """Fingers for ``faces`` minimising the misalignment at the start plus at the end of a
     turn (``n_end`` the (6, 3) face normals then), plus 2·|n_z| of each face at the end (a
@@ -128,6 +138,7 @@ def _best_assignment_turned(
         c += _AWAY_FACE_PENALTY * float(np.sum(np.maximum(_AWAY_COS - cos_start, 0.0)))
         c += _BEHIND_FACE_PENALTY * float(np.sum(np.maximum(_BEHIND_COS - cos_start, 0.0)))
         c += float(np.sum(1.0 - np.sum(nxy_end[faces] * dir_end[f], axis=1)))
+        c += float(np.sum(penalty[faces, f]))
         if c + vertical < best[0]:
             best = (c + vertical, fingers)
     return best
@@ -146,6 +157,7 @@ def plan_grasp(
     keep_goal_face_free: bool = False,
     turn: np.ndarray | None = None,
     final_rotation: np.ndarray | None = None,
+    reach: Callable[[int, np.ndarray], np.ndarray] | None = None,
 ) -> GraspPlan:
     """Choose the faces and fingers of a grasp.
 
@@ -172,6 +184,12 @@ def plan_grasp(
             closest to vertical is left free.
         low_contact: how far below the face centre the contact points are, as a fraction
             of the face's half height (the tip stays clear of the table).
+        reach: ``reach(finger, points) -> residuals``: how far [m] the fingertip of
+            ``finger`` stays from each of ``points`` (k, 3) (world), e.g.
+            :meth:`~wbc.trifinger.reach.FingerReach.residuals`. A finger whose contact point
+            or pre-grasp point (``_PREGRASP_M`` off the face) it cannot reach (residual above
+            ``_REACH_TOL_M``) costs ``_UNREACHABLE_PENALTY`` more;
+            :attr:`GraspPlan.unreachable` counts such fingers in the plan chosen.
 
     Raises:
         InvalidInput: bad sizes or n_fingers.
@@ -207,8 +225,10 @@ def plan_grasp(
         areas = {a: np.prod(np.delete(half, a)) for a, fs in pairs.items() if len(fs) == 2}
         if not areas:
             raise InvalidInput("no pair of opposite vertical faces: the object is not upright")
-        long_axis = max(areas, key=areas.get)
-        candidates.append(pairs[long_axis])
+        largest = max(areas.values())
+        # the largest pair; with ``reach`` every pair of that area (both pairs of a cube)
+        long_axes = [a for a, area in areas.items() if area >= largest * (1.0 - 1e-9)]
+        candidates += [pairs[a] for a in (long_axes if reach is not None else long_axes[:1])]
     elif rotation_axis is not None and abs(np.asarray(rotation_axis)[2]) < 0.5:
         ax = np.asarray(rotation_axis, dtype=float) / np.linalg.norm(rotation_axis)
         through = [f for f in vertical if abs(normals_w[f] @ ax) > 0.7]
@@ -226,6 +246,38 @@ def plan_grasp(
                 free_options = [max(vertical, key=lambda f: nxy[f] @ to_goal)]
         candidates = [[f for f in vertical if f != free] for free in free_options]
 
+    # contact points of every face: below the face centre (the finger's lower link then
+    # clears the object's top edge), but high enough that the tip sphere clears the table;
+    # within the face
+    points_all = normals * half[axis_of][:, None]
+    z_all = position[2] + (points_all @ rotation.T)[:, 2]
+    up_local = rotation.T @ np.array([0.0, 0.0, 1.0])
+    for f in range(6):  # 6 faces
+        in_face = up_local.copy()
+        in_face[axis_of[f]] = 0.0  # the face's most vertical in-plane direction
+        norm = np.linalg.norm(in_face)
+        if norm < 1e-6:
+            continue
+        in_face /= norm
+        rise = float(in_face @ up_local)  # height gained per metre along in_face
+        reach_f = float(np.abs(in_face) @ np.where(np.arange(3) == axis_of[f], 0.0, half))
+        wanted_z = max(z_all[f] - low_contact * reach_f * rise, tip_radius + _TABLE_CLEARANCE_M)
+        shift = np.clip((wanted_z - z_all[f]) / max(rise, 1e-3), -0.7 * reach_f, 0.7 * reach_f)
+        points_all[f] += shift * in_face
+    tips_all = points_all + tip_radius * normals
+
+    penalty = np.zeros((6, 3))
+    unreachable = np.zeros((6, 3), dtype=bool)
+    if reach is not None:
+        faces_used = sorted({f for faces in candidates for f in faces})
+        tips_w = position + tips_all[faces_used] @ rotation.T
+        pre_w = tips_w + _PREGRASP_M * normals_w[faces_used]
+        points = np.concatenate([tips_w, pre_w])
+        for i in range(3):
+            res = np.asarray(reach(i, points), dtype=float).reshape(2, -1).max(axis=0)
+            unreachable[faces_used, i] = res > _REACH_TOL_M
+        penalty = _UNREACHABLE_PENALTY * unreachable
+
     turned = None
     if final_rotation is not None and rotation_axis is None:
         turned = normals @ np.asarray(final_rotation, dtype=float).T
@@ -235,34 +287,24 @@ def plan_grasp(
     best = (np.inf, (), [])
     for faces in candidates:
         if turned is None:
-            c, fingers = _best_assignment(faces, nxy, directions)
+            c, fingers = _best_assignment(faces, nxy, directions, penalty)
         else:
-            c, fingers = _best_assignment_turned(faces, nxy, dir_start, turned, dir_end)
+            c, fingers = _best_assignment_turned(faces, nxy, dir_start, turned, dir_end, penalty)
         if c < best[0]:
             best = (c, fingers, faces)
     cost, fingers, faces = best
     order = np.argsort(fingers)  # keep the fingers in index order
     fingers = tuple(int(fingers[k]) for k in order)
     faces = [faces[k] for k in order]
-
+    n_bad = int(np.sum(unreachable[faces, list(fingers)]))
     n_local = normals[faces]
-    points_local = n_local * half[axis_of[faces]][:, None]
-    # contact points below the face centre (the finger's lower link then clears the object's
-    # top edge), but high enough that the tip sphere clears the table; within the face
-    points_w = position + points_local @ rotation.T
-    up_local = rotation.T @ np.array([0.0, 0.0, 1.0])
-    for k, f in enumerate(faces):  # at most 3 faces
-        in_face = up_local.copy()
-        in_face[axis_of[f]] = 0.0  # the face's most vertical in-plane direction
-        norm = np.linalg.norm(in_face)
-        if norm < 1e-6:
-            continue
-        in_face /= norm
-        rise = float(in_face @ up_local)  # height gained per metre along in_face
-        reach = float(np.abs(in_face) @ np.where(np.arange(3) == axis_of[f], 0.0, half))
-        wanted_z = max(points_w[k, 2] - low_contact * reach * rise, tip_radius + _TABLE_CLEARANCE_M)
-        shift = np.clip((wanted_z - points_w[k, 2]) / max(rise, 1e-3), -0.7 * reach, 0.7 * reach)
-        points_local[k] += shift * in_face
-    tips_local = points_local + tip_radius * n_local
     resting = tuple(i for i in range(3) if i not in fingers)
-    return GraspPlan(fingers, resting, n_local, points_local, tips_local, float(cost))
+    return GraspPlan(
+        fingers,
+        resting,
+        n_local,
+        points_all[faces],
+        tips_all[faces],
+        float(cost),
+        n_bad,
+    )

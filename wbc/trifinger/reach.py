@@ -1,0 +1,107 @@
+"""Fingertip reachability by the fingers' kinematics (damped least-squares IK).
+
+:class:`FingerReach` runs a few damped least-squares iterations of one finger's three joints
+(the controller's Pinocchio model, joint limits enforced by clipping) from a start
+configuration toward a fingertip target, and reports how far the fingertip stays from it: a
+target the finger reaches ends within a fraction of a millimetre, one out of its workspace
+stays centimetres away.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from wbc.errors import InvalidInput, InvalidShape
+
+__all__ = ["FingerReach", "REACH_TOLERANCE_M"]
+
+#: a fingertip target is reachable when the IK ends within this of it [m]
+REACH_TOLERANCE_M = 0.004
+
+
+class FingerReach:
+    """Reachability of fingertip targets for the three TriFinger fingers.
+
+    Args:
+        model: the Pinocchio model (9 joints, finger ``i`` owns joints ``3i .. 3i+2``).
+        tip_frame_ids: the three fingertip frame ids.
+        iterations: damped least-squares iterations per target.
+        damping: the damping λ² of the least-squares step [m²].
+
+    Raises:
+        InvalidInput: not 3 fingertip frames, or a model that is not 9 joints.
+    """
+
+    def __init__(self, model, tip_frame_ids, *, iterations: int = 40, damping: float = 1e-4):
+        if len(tip_frame_ids) != 3:
+            raise InvalidInput(f"tip_frame_ids must be 3 frame ids, got {tip_frame_ids!r}")
+        if model.nq != 9 or model.nv != 9:
+            raise InvalidInput(f"expected a 9-joint TriFinger model, got nq={model.nq}")
+        self.model = model
+        self.data = model.createData()
+        self.tip_frame_ids = list(tip_frame_ids)
+        self.iterations = int(iterations)
+        self.damping = float(damping)
+        self.lower = model.lowerPositionLimit.copy()
+        self.upper = model.upperPositionLimit.copy()
+
+    def solve(self, q0: np.ndarray, targets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """IK of all three fingers at once (each finger on its own joints).
+
+        Args:
+            q0: (9,) start configuration [rad].
+            targets: (3, 3) fingertip targets [m], world (row ``i``: finger ``i``).
+
+        Returns:
+            ``(q, residual)``: the (9,) configuration reached [rad] and the (3,) distance of
+            each fingertip from its target there [m] (by forward kinematics).
+
+        Raises:
+            InvalidShape: q0 not (9,) or targets not (3, 3).
+        """
+        q = np.asarray(q0, dtype=float).copy()
+        targets = np.asarray(targets, dtype=float)
+        if q.shape != (9,):
+            raise InvalidShape(f"q0 must be (9,), got {q.shape}")
+        if targets.shape != (3, 3):
+            raise InvalidShape(f"targets must be (3, 3) [m], got {targets.shape}")
+        m, d = self.model, self.data
+        lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        q = np.clip(q, self.lower, self.upper)
+        for _ in range(self.iterations):
+            pin.computeJointJacobians(m, d, q)
+            pin.updateFramePlacements(m, d)
+            err = np.array(
+                [targets[i] - d.oMf[f].translation for i, f in enumerate(self.tip_frame_ids)]
+            )
+            dq = np.zeros(9)
+            for i, f in enumerate(self.tip_frame_ids):  # 3 fingers, 3x3 each
+                J = pin.getFrameJacobian(m, d, f, lwa)[:3, 3 * i : 3 * i + 3]
+                dq[3 * i : 3 * i + 3] = J.T @ np.linalg.solve(
+                    J @ J.T + self.damping * np.eye(3), err[i]
+                )
+            q = np.clip(q + dq, self.lower, self.upper)
+        pin.framesForwardKinematics(m, d, q)
+        tips = np.array([d.oMf[f].translation for f in self.tip_frame_ids])
+        return q, np.linalg.norm(targets - tips, axis=1)
+
+    def residuals(self, q0: np.ndarray, finger: int, points: np.ndarray) -> np.ndarray:
+        """(k,) distance [m] the fingertip of ``finger`` stays from each of ``points`` (k, 3)
+        after the IK from ``q0`` (the other fingers are not moved).
+
+        Raises:
+            InvalidInput: finger not 0, 1 or 2.
+        """
+        if finger not in (0, 1, 2):
+            raise InvalidInput(f"finger must be 0, 1 or 2, got {finger!r}")
+        points = np.atleast_2d(np.asarray(points, dtype=float))
+        pin.framesForwardKinematics(self.model, self.data, np.asarray(q0, dtype=float))
+        home = np.array([self.data.oMf[f].translation.copy() for f in self.tip_frame_ids])
+        out = np.empty(len(points))
+        for k, p in enumerate(points):
+            targets = home.copy()
+            targets[finger] = p
+            _, res = self.solve(q0, targets)
+            out[k] = res[finger]
+        return out
