@@ -45,7 +45,9 @@ from .primitives import (
     PoseReference,
     Primitive,
     decompose_rotation,
+    face_up_rotations,
     regrasp_rotation,
+    rotation_angles,
 )
 from .reach import FingerReach
 
@@ -158,6 +160,7 @@ class TriFingerSystem:
         self.reach_check = True
         self._finger_reach = FingerReach(model, self._tip_ids)
         self._q = HOME_CONFIGURATION.copy()
+        self._reach_now = None
         self.tip_velocities = np.zeros((3, 3))
         self.touch = np.zeros(3)
         self.t = 0.0
@@ -254,6 +257,9 @@ class TriFingerSystem:
                         centre = np.array(self.turn_point_m, dtype=float)
                         foot = np.r_[centre[:2], est.position[2]]
                         self.primitives.append(Primitive("carry", foot, start, None, True))
+                    else:
+                        # turned where it lies: an intermediate whose grasp the fingers reach
+                        mid = self._reachable_mid(start, mid)
                 if mid is not None:
                     # turn just clear of the table where it is, put it down face-up, let go
                     z = float(np.linalg.norm(self.ctrl.object_half_sizes)) + _TURN_CLEARANCE_M
@@ -272,15 +278,60 @@ class TriFingerSystem:
 
     def _reach_fn(self):
         """Level 4: ``reach(finger, points)`` for :func:`plan_grasp` (IK from the current
-        configuration), or None."""
+        configuration; a posture whose lower link runs into the object is out of reach), or
+        None."""
         if self.level != 4 or not self.reach_check:
             return None
-        return lambda i, points: self._finger_reach.residuals(self._q, i, points)
+        est = self.estimator.estimate
+        box = (est.position.copy(), est.rotation.copy(), self.ctrl.object_half_sizes)
+        q = self._q.copy()
+        cache: dict = {}
+
+        def reach(i: int, points: np.ndarray) -> np.ndarray:
+            key = (i, np.asarray(points, dtype=float).tobytes())
+            if key not in cache:
+                cache[key] = self._finger_reach.residuals(q, i, points, box)
+            return cache[key]
+
+        return reach
+
+    def _reachable_mid(self, start: np.ndarray, mid: np.ndarray) -> np.ndarray:
+        """Level 4 regrasp: ``mid``, unless its turn-aware grasp has a finger out of reach or
+        on a face turning down (n_z < -0.5 at the end): then the face-up intermediate, of
+        those with both turns within max_in_hand_rad, whose grasp has neither (lowest
+        placement cost + larger turn [rad]); ``mid`` if there is none."""
+        reach = self._reach_now
+        if reach is None:
+            return mid
+        est = self.estimator.estimate
+        half, r = self.ctrl.object_half_sizes, self.ctrl.tip_radius
+
+        def score(m: np.ndarray) -> tuple[bool, float]:
+            plan = plan_grasp(
+                half, est.position, start, tip_radius=r, final_rotation=m, reach=reach
+            )
+            down = float(np.min((plan.normals_local @ m.T)[:, 2])) < -0.5
+            return plan.unreachable == 0 and not down, plan.cost
+
+        if score(mid)[0]:
+            return mid
+        mids = face_up_rotations(72)
+        worst = np.maximum(rotation_angles(start, mids), rotation_angles(self.goal_rotation, mids))
+        best, best_cost = mid, np.inf
+        for k in np.flatnonzero(worst <= self.max_in_hand_rad)[
+            np.argsort(worst[worst <= self.max_in_hand_rad])
+        ]:
+            if worst[k] >= best_cost:
+                break  # sorted: no later candidate can beat it (cost >= 0)
+            good, c = score(mids[k])
+            if good and c + worst[k] < best_cost:
+                best, best_cost = mids[k], c + worst[k]
+        return best
 
     def _needs_centring(self) -> bool:
         """Level 4: no three-finger placement is reachable at the object's pose and it lies
         more than _CARRY_M from the turn point."""
-        reach = self._reach_fn()
+        reach = self._reach_now
         if reach is None:
             return False
         est = self.estimator.estimate
@@ -387,6 +438,7 @@ class TriFingerSystem:
 
     def _enter_align(self, _ctx=None) -> None:
         est = self.estimator.estimate
+        self._reach_now = self._reach_fn()  # one IK cache for the placements of this Align
         self._make_primitives()  # from the object's pose now: what is left to do
         prim = self._current_primitive()
         goal_p = prim.position if prim.kind == "goal" else None
@@ -400,7 +452,7 @@ class TriFingerSystem:
             turn=None if prim.axis is None else prim.rotation @ est.rotation.T,
             final_rotation=prim.rotation if self._turn_aware_grasp() else None,
             n_fingers=2 if prim.kind == "centre" else None,
-            reach=self._reach_fn(),
+            reach=self._reach_now,
         )
         at_face = self._pregrasp()
         top = est.position[2] + float(np.max(np.abs(est.rotation) @ self.ctrl.object_half_sizes))

@@ -4,7 +4,8 @@
 (the controller's Pinocchio model, joint limits enforced by clipping) from a start
 configuration toward a fingertip target, and reports how far the fingertip stays from it: a
 target the finger reaches ends within a fraction of a millimetre, one out of its workspace
-stays centimetres away.
+stays centimetres away. With an obstacle box (the object), a target whose IK posture runs
+the finger's lower link into the box is unreachable too (residual ``inf``).
 """
 
 from __future__ import annotations
@@ -14,10 +15,14 @@ import pinocchio as pin
 
 from wbc.errors import InvalidInput, InvalidShape
 
-__all__ = ["FingerReach", "REACH_TOLERANCE_M"]
+__all__ = ["FingerReach", "REACH_TOLERANCE_M", "LINK_RADIUS_M"]
 
 #: a fingertip target is reachable when the IK ends within this of it [m]
 REACH_TOLERANCE_M = 0.004
+#: radius of the lower link around its axis (joint to tip centre) [m]
+LINK_RADIUS_M = 0.012
+_LINK_FROM_TIP_M = 0.025  # the link axis is checked from this far above the tip centre [m]
+_LINK_SAMPLES = 12
 
 
 class FingerReach:
@@ -45,6 +50,25 @@ class FingerReach:
         self.damping = float(damping)
         self.lower = model.lowerPositionLimit.copy()
         self.upper = model.upperPositionLimit.copy()
+        names = [f"finger_middle_to_lower_joint_{a}" for a in (0, 120, 240)]
+        self.knee_frame_ids = [model.getFrameId(n) for n in names]
+        if any(k >= model.nframes for k in self.knee_frame_ids):
+            raise InvalidInput(f"the model has no lower-link joint frames {names}")
+
+    def link_clearance(self, q: np.ndarray, finger: int, position, rotation, half_sizes) -> float:
+        """Smallest distance [m] from the lower link's axis of ``finger`` (from the knee to
+        ``_LINK_FROM_TIP_M`` above the tip centre) to a box at ``position`` (3,) [m] with
+        ``rotation`` (3, 3) and ``half_sizes`` (3,) [m], at configuration ``q``."""
+        pin.framesForwardKinematics(self.model, self.data, np.asarray(q, dtype=float))
+        knee = self.data.oMf[self.knee_frame_ids[finger]].translation
+        tip = self.data.oMf[self.tip_frame_ids[finger]].translation
+        axis = knee - tip
+        length = float(np.linalg.norm(axis))
+        s = np.linspace(min(_LINK_FROM_TIP_M / max(length, 1e-9), 1.0), 1.0, _LINK_SAMPLES)
+        points = tip + s[:, None] * axis
+        local = (points - np.asarray(position, dtype=float)) @ np.asarray(rotation, dtype=float)
+        outside = np.maximum(np.abs(local) - np.asarray(half_sizes, dtype=float), 0.0)
+        return float(np.min(np.linalg.norm(outside, axis=1)))
 
     def solve(self, q0: np.ndarray, targets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """IK of all three fingers at once (each finger on its own joints).
@@ -86,9 +110,13 @@ class FingerReach:
         tips = np.array([d.oMf[f].translation for f in self.tip_frame_ids])
         return q, np.linalg.norm(targets - tips, axis=1)
 
-    def residuals(self, q0: np.ndarray, finger: int, points: np.ndarray) -> np.ndarray:
+    def residuals(
+        self, q0: np.ndarray, finger: int, points: np.ndarray, obstacle=None
+    ) -> np.ndarray:
         """(k,) distance [m] the fingertip of ``finger`` stays from each of ``points`` (k, 3)
-        after the IK from ``q0`` (the other fingers are not moved).
+        after the IK from ``q0`` (the other fingers are not moved); ``inf`` where the lower
+        link then passes within :data:`LINK_RADIUS_M` of ``obstacle`` = ``(position,
+        rotation, half_sizes)`` (a box; None: no check).
 
         Raises:
             InvalidInput: finger not 0, 1 or 2.
@@ -102,6 +130,8 @@ class FingerReach:
         for k, p in enumerate(points):
             targets = home.copy()
             targets[finger] = p
-            _, res = self.solve(q0, targets)
+            q, res = self.solve(q0, targets)
             out[k] = res[finger]
+            if obstacle is not None and self.link_clearance(q, finger, *obstacle) < LINK_RADIUS_M:
+                out[k] = np.inf
         return out
