@@ -68,14 +68,16 @@ _LIFT_M = 0.015  # the object travels this much above the higher of start and go
 _RETREAT_M = 0.03  # Reset from a grasp: the tips first move this far off the faces [m]
 _FLIP_CLEARANCE_M = 0.006  # the turning edges of a flip clear the table by this [m]
 _TURN_DONE_RAD = 0.1  # a placed primitive's orientation reached within this angle [rad]
-_REGRASP_DONE_RAD = 0.05  # a regrasp turn is put down once within this angle [rad]
+_REGRASP_DONE_RAD = 0.1  # a regrasp turn is put down once within this angle [rad] (Place levels it)
 _TURN_CLEARANCE_M = 0.008  # a regrasp turn: the object's corners clear the table by this [m]
 _TURN_HEIGHT_M = 0.07  # level 4: centre height of the object during a central turn [m]
 _CENTRAL_TURN_MIN_RAD = 0.3  # level 4: smaller turns happen on the way to the goal [rad]
 _CARRY_COS = 0.2  # level 4: a grasp face turned further from its finger: carry it first [-]
 _CARRY_M = 0.04  # level 4: ... unless the object is this close to the turn point [m]
+_AT_CENTRE_M = 0.005  # level 4: the object is this close to the turn point: turn in place [m]
 _CARRY_DONE_M = 0.005  # level 4: a carry ends within this of its position [m]
 _SLIDE_PRESS_M = 0.003  # level 4 centring slide: the centre target this far down [m]
+_RESET_SETTLE_L4_S = 0.1  # level 4: Reset ends this long after it started at the earliest [s]
 _PLACE_PRESS_M = 0.004  # level 4 Place: the centre target this far below resting height [m]
 _REST_TOL_M = 0.0015  # level 4 Place: resting = centre within this of its resting height [m]
 _REST_TILT_RAD = np.radians(1.0)  # level 4 Place: resting = tilt below this [rad]
@@ -431,10 +433,13 @@ class TriFingerSystem:
             )
         if self._up_pending and self._traj_done():
             self._up_pending = False
+            if self.level == 4:
+                return True  # clear above the object: Align goes on from here (not home)
             self._traj = MinJerk.with_speed(
                 self.tips, self.home_tips, self.t, self.gains.tip_speed_mps, 0.4
             )
-        return self._traj_done() and self.fsm.time_in_state(self.t) > 0.5
+        settle = _RESET_SETTLE_L4_S if self.level == 4 else 0.5
+        return self._traj_done() and self.fsm.time_in_state(self.t) > settle
 
     def _enter_align(self, _ctx=None) -> None:
         est = self.estimator.estimate
@@ -541,6 +546,10 @@ class TriFingerSystem:
                 position = centre.copy()
             waypoints = [est.position, np.r_[est.position[:2], centre[2]], centre, centre]
             turn_segment = 2
+            if self.level == 4 and np.linalg.norm(est.position[:2] - centre[:2]) < _AT_CENTRE_M:
+                # already at the turn point: no (minimum-duration) move over to it
+                waypoints = [est.position, centre, centre]
+                turn_segment = 1
             if np.linalg.norm(position - centre) > 1e-3:
                 waypoints.append(position)
         else:
@@ -595,7 +604,9 @@ class TriFingerSystem:
             pos_err = float(np.linalg.norm(prim.position - est.position))
             if self._ref.done(self.t) and pos_err < _CARRY_DONE_M:
                 return True
-        elif prim.kind == "turn":  # a regrasp turn: the whole reference, then within 0.05 rad
+        elif (
+            prim.kind == "turn"
+        ):  # a regrasp turn: the whole reference, then within _REGRASP_DONE_RAD
             if self._ref.done(self.t) and err < _REGRASP_DONE_RAD:
                 return True
         elif err < _TURN_DONE_RAD:
