@@ -259,15 +259,13 @@ def test_cuboid_episode():
     assert result.cost < 0.006 and result.success, result.cost
 
 
-@pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="known regression: since the plant's cuboid has its centre of mass at its centre "
-    "(it was on the top face, 10 mm up), the lifted cuboid of this level-3 goal (z 0.093 m) "
-    "is dropped ~2 s into Goal (measured cost 0.14-0.50); it passed at 0.0020 before the fix",
-)
 def test_cuboid_lifted_episode():
-    """Level-3 goal 2 with the cuboid: lifted 8 cm, after one re-grasp."""
+    """Level-3 goal 2 with the cuboid: lifted 8 cm. Two point contacts cannot hold a moment
+    about the line through them, so the cuboid hangs from that line: the contacts are 7 mm
+    above its centre of mass (``plan_grasp(hinge_height=0.7)``) and the estimator gives the
+    angular velocity across that line from the tips (with the contacts at the face centre and
+    no angular velocity it swung over and dropped, cost 0.14-0.50). Measured: 0.0010, held
+    from 6.3 s."""
     from wbc.trifinger.episode import make_scene
 
     half = 0.5 * np.array(make_scene("cuboid").params["cuboid_size_m"])

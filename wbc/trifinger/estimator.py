@@ -149,6 +149,11 @@ class ObjectEstimator:
             # v_i − v̄ = ω × r_i = −[r_i]× ω, least squares
             A = np.concatenate([_neg_skew(ri) for ri in r])
             omega = np.linalg.lstsq(A, (v_tips - v_mean).reshape(-1), rcond=None)[0]
+        elif len(f) == 2:
+            # v_1 − v_0 = ω × d gives ω across the line d between the tips (minimum norm);
+            # the turn about that line (the object swinging between the fingers) is not seen
+            d = tips[f[1]] - tips[f[0]]
+            omega = cross(d, v_tips[1] - v_tips[0]) / float(d @ d)
         velocity = v_mean + cross(omega, position - centre)
         self.estimate = ObjectEstimate(position, rotation, velocity, omega)
         return self.estimate

@@ -154,6 +154,7 @@ def plan_grasp(
     tip_radius: float = 0.01,
     n_fingers: int | None = None,
     low_contact: float = 0.0,
+    hinge_height: float = 0.7,
     keep_goal_face_free: bool = False,
     turn: np.ndarray | None = None,
     final_rotation: np.ndarray | None = None,
@@ -184,6 +185,12 @@ def plan_grasp(
             closest to vertical is left free.
         low_contact: how far below the face centre the contact points are, as a fraction
             of the face's half height (the tip stays clear of the table).
+        hinge_height: the two-finger grasp of an elongated object (a cuboid): how far *above*
+            the face centre the two contacts are, as a fraction of the face's half height
+            (instead of ``low_contact``). Two point contacts cannot resist a moment about the
+            line through them: the held object hangs from that line like a pendulum, stable
+            only if the line passes above its centre of mass (through it, the object swings
+            over and drops).
         reach: ``reach(finger, points) -> residuals``: how far [m] the fingertip of
             ``finger`` stays from each of ``points`` (k, 3) (world), e.g.
             :meth:`~wbc.trifinger.reach.FingerReach.residuals`. A finger whose contact point
@@ -197,8 +204,9 @@ def plan_grasp(
     half = np.asarray(half_sizes, dtype=float)
     if half.shape != (3,) or not np.all(half > 0):
         raise InvalidInput(f"half_sizes must be 3 positive lengths [m], got {half_sizes!r}")
+    elongated = bool(half.max() > 1.5 * np.sort(half)[1])
     if n_fingers is None:
-        n_fingers = 2 if half.max() > 1.5 * np.sort(half)[1] else 3
+        n_fingers = 2 if elongated else 3
     if n_fingers not in (2, 3):
         raise InvalidInput(f"n_fingers must be 2 or 3, got {n_fingers!r}")
     position = np.asarray(position, dtype=float)
@@ -261,7 +269,8 @@ def plan_grasp(
         in_face /= norm
         rise = float(in_face @ up_local)  # height gained per metre along in_face
         reach_f = float(np.abs(in_face) @ np.where(np.arange(3) == axis_of[f], 0.0, half))
-        wanted_z = max(z_all[f] - low_contact * reach_f * rise, tip_radius + _TABLE_CLEARANCE_M)
+        drop = -hinge_height if n_fingers == 2 and elongated else low_contact
+        wanted_z = max(z_all[f] - drop * reach_f * rise, tip_radius + _TABLE_CLEARANCE_M)
         shift = np.clip((wanted_z - z_all[f]) / max(rise, 1e-3), -0.7 * reach_f, 0.7 * reach_f)
         points_all[f] += shift * in_face
     tips_all = points_all + tip_radius * normals

@@ -1,0 +1,63 @@
+"""TriFinger cuboid (two-finger grasp): the hinge above the centre of mass, the angular
+velocity estimate of a two-finger grasp."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from wbc.trifinger.estimator import ObjectEstimator
+from wbc.trifinger.grasp import plan_grasp
+
+CUBOID_HALF_M = np.array([0.01, 0.04, 0.01])
+
+
+@pytest.mark.parametrize("yaw_deg", [0.0, 30.0, 75.0, 140.0])
+def test_two_finger_contacts_hang_the_cuboid_below_its_hinge(yaw_deg):
+    """Two point contacts cannot resist a moment about the line through them: the line must
+    pass above the centre of mass (by hinge_height · the face's half height: 7 mm)."""
+    rotation = pin.utils.rpyToMatrix(0.0, 0.0, np.radians(yaw_deg))
+    centre = np.array([0.03, -0.05, CUBOID_HALF_M[2]])
+    plan = plan_grasp(CUBOID_HALF_M, centre, rotation, goal_position=[0.0, 0.0, 0.08])
+    assert len(plan.fingers) == 2 and len(plan.resting) == 1
+    points = centre + plan.points_local @ rotation.T
+    # the contacts are on the two long faces (the ±x faces of the object)
+    np.testing.assert_allclose(np.abs(plan.points_local[:, 0]), CUBOID_HALF_M[0], atol=1e-12)
+    # both 7 mm above the centre, within the face
+    np.testing.assert_allclose(points[:, 2] - centre[2], 0.7 * CUBOID_HALF_M[2], atol=1e-12)
+    # distance of the centre of mass below the line through the contacts
+    d = points[1] - points[0]
+    c = centre - points[0]
+    below = c - (c @ d) / (d @ d) * d
+    assert below[2] < -0.006, below
+
+
+def test_two_finger_grasp_without_hinge_lift_is_at_the_face_centre():
+    plan = plan_grasp(CUBOID_HALF_M, np.array([0.0, 0.0, 0.05]), np.eye(3), hinge_height=0.0)
+    np.testing.assert_allclose(plan.points_local[:, 2], 0.0, atol=1e-12)
+
+
+def test_two_finger_angular_velocity_is_the_part_across_the_hinge():
+    """Tips moving rigidly with ω: the estimate is ω minus its component along the line
+    between the tips (that turn is invisible to the fingertips)."""
+    est = ObjectEstimator()
+    pose = (np.array([0.0, 0.0, 0.05]), np.array([1.0, 0.0, 0.0, 0.0]), 0.0)
+    tips = np.array([[0.02, 0.005, 0.058], [-0.02, -0.004, 0.057], [0.1, 0.1, 0.2]])
+    est.update(0.0, pose, tips, np.zeros((3, 3)))
+    est.set_grasp((0, 1), tips, 0.0)
+    omega = np.array([0.3, -1.2, 0.7])
+    v_centre = np.array([0.01, 0.0, 0.05])
+    centre = pose[0]
+    velocities = v_centre + np.cross(omega, tips - centre)
+    out = est.update(0.001, pose, tips, velocities)
+    hinge = (tips[1] - tips[0]) / np.linalg.norm(tips[1] - tips[0])
+    expected = omega - (omega @ hinge) * hinge
+    np.testing.assert_allclose(out.angular_velocity, expected, atol=1e-12)
+    # the object velocity follows from the tips' mean and that ω
+    mid = tips[:2].mean(axis=0)
+    np.testing.assert_allclose(
+        out.velocity,
+        velocities[:2].mean(axis=0) + np.cross(expected, out.position - mid),
+        atol=1e-12,
+    )
