@@ -61,3 +61,12 @@ def test_two_finger_angular_velocity_is_the_part_across_the_hinge():
         velocities[:2].mean(axis=0) + np.cross(expected, out.position - mid),
         atol=1e-12,
     )
+
+
+def test_hinge_height_is_only_for_elongated_objects():
+    """A cube's two-finger grasp (the level-4 slide along the table) keeps its contacts at the
+    face centre: the hinge lift is for the cuboid only."""
+    half = np.full(3, 0.0325)
+    plan = plan_grasp(half, np.array([0.0, 0.0, 0.0325]), np.eye(3), n_fingers=2)
+    assert len(plan.fingers) == 2
+    np.testing.assert_allclose(plan.points_local[:, 2], 0.0, atol=1e-12)
