@@ -184,3 +184,96 @@ def test_level4_central_turn_episode():
     task = goal_set(4, 4)[3]
     result = run_episode(task, EpisodeConfig(seconds=15.0, stop_when_held=False))
     assert not result.events and result.cost < 0.005, result.summary()
+
+
+# ---------------------------------------------------------------- reachability (IK)
+def _finger_reach():
+    from wbc.trifinger.reach import FingerReach
+
+    scene = make_scene("cube")
+    ids = [scene.robot.frame_id(scene.frames[f"fingertip{i}"]) for i in range(3)]
+    return scene, FingerReach(scene.robot.model, ids)
+
+
+def _tips(scene, q):
+    model = scene.robot.model
+    data = model.createData()
+    pin.framesForwardKinematics(model, data, q)
+    return np.array(
+        [
+            data.oMf[scene.robot.frame_id(scene.frames[f"fingertip{i}"])].translation
+            for i in range(3)
+        ]
+    )
+
+
+def test_finger_reach_ik_reaches_a_workspace_point_and_not_one_outside():
+    scene, reach = _finger_reach()
+    home = _tips(scene, HOME_CONFIGURATION)
+    targets = home.copy()
+    targets[0] = [0.04, 0.06, 0.04]  # in front of finger 0, low: reachable
+    targets[1] = [0.0, 0.25, 0.03]  # finger 1 across the arena on finger 0's side: not
+    q, residual = reach.solve(HOME_CONFIGURATION, targets)
+    model = scene.robot.model
+    assert np.all(q >= model.lowerPositionLimit - 1e-12)
+    assert np.all(q <= model.upperPositionLimit + 1e-12)
+    reached = _tips(scene, q)  # measured by forward kinematics of the IK result
+    assert np.linalg.norm(reached[0] - targets[0]) < 1e-3
+    assert np.linalg.norm(reached[1] - targets[1]) > 0.05
+    assert np.allclose(residual, np.linalg.norm(reached - targets, axis=1), atol=1e-9)
+    # the other fingers' targets were their home tips: they stay there
+    assert np.linalg.norm(reached[2] - home[2]) < 1e-6
+    res = reach.residuals(HOME_CONFIGURATION, 0, np.array([targets[0], [0.0, -0.25, 0.03]]))
+    assert res[0] < 1e-3 and res[1] > 0.05
+
+
+def test_finger_reach_fails_a_posture_whose_link_runs_through_the_object():
+    scene, reach = _finger_reach()
+    half = np.full(3, 0.0325)
+    point = np.array([0.0, -0.0325 - 0.0095, 0.0325])  # the -y face of a centred cube
+    # finger 0 (its side at +y) reaches the point, but only through the cube
+    free = reach.residuals(HOME_CONFIGURATION, 0, point[None])
+    blocked = reach.residuals(
+        HOME_CONFIGURATION, 0, point[None], (np.array([0.0, 0.0, 0.0325]), np.eye(3), half)
+    )
+    assert free[0] < 1e-3 and np.isinf(blocked[0])
+    # finger 1 (its side at -y) reaches it from outside
+    ok = reach.residuals(
+        HOME_CONFIGURATION, 1, point[None], (np.array([0.0, 0.0, 0.0325]), np.eye(3), half)
+    )
+    assert ok[0] < 1e-3
+
+
+def test_plan_grasp_with_reach_at_the_arena_edge():
+    # L4 goal 15: the cube 14 cm from the centre on finger 1's side: finger 0 reaches no face
+    scene, reach = _finger_reach()
+    half = 0.5 * np.array(scene.params["cube_size_m"])
+    task = goal_set(4, 16, half_sizes_m=half)[15]
+    p, r = task.start.position, _rotation(task.start.quaternion)
+    tip = float(scene.params["tip_radius_m"])
+    fn = lambda i, pts: reach.residuals(HOME_CONFIGURATION, i, pts, (p, r, half))  # noqa: E731
+    plain = plan_grasp(half, p, r, tip_radius=tip)
+    assert 0 in plain.fingers and plain.unreachable == 0  # not checked
+    three = plan_grasp(half, p, r, tip_radius=tip, n_fingers=3, reach=fn)
+    assert three.unreachable >= 1 and three.cost >= 100.0
+    two = plan_grasp(half, p, r, tip_radius=tip, n_fingers=2, reach=fn)
+    assert two.fingers == (1, 2) and two.unreachable == 0
+    tips = two.tips_world(p, r)
+    assert fn(1, tips[0][None])[0] < 1e-3 and fn(2, tips[1][None])[0] < 1e-3
+    n = two.normals_world(r)
+    assert n[0] @ n[1] == pytest.approx(-1.0)  # opposite faces
+
+
+def test_finger_reach_errors():
+    from wbc.errors import InvalidShape
+    from wbc.trifinger.reach import FingerReach
+
+    scene, reach = _finger_reach()
+    with pytest.raises(InvalidShape, match=r"targets \[m\] has shape \(3,\), expected \(3, 3\)"):
+        reach.solve(HOME_CONFIGURATION, np.zeros(3))
+    with pytest.raises(InvalidShape, match=r"q0 \[rad\] has shape \(3,\), expected \(9,\)"):
+        reach.solve(np.zeros(3), np.zeros((3, 3)))
+    with pytest.raises(InvalidInput, match="finger must be 0, 1 or 2, got 3"):
+        reach.residuals(HOME_CONFIGURATION, 3, np.zeros(3))
+    with pytest.raises(InvalidInput, match="tip_frame_ids must be 3 frame ids"):
+        FingerReach(scene.robot.model, [1, 2])

@@ -87,9 +87,9 @@ class FingerReach:
         q = np.asarray(q0, dtype=float).copy()
         targets = np.asarray(targets, dtype=float)
         if q.shape != (9,):
-            raise InvalidShape(f"q0 must be (9,), got {q.shape}")
+            raise InvalidShape("q0 [rad]", q.shape, (9,))
         if targets.shape != (3, 3):
-            raise InvalidShape(f"targets must be (3, 3) [m], got {targets.shape}")
+            raise InvalidShape("targets [m]", targets.shape, (3, 3))
         m, d = self.model, self.data
         lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
         q = np.clip(q, self.lower, self.upper)
