@@ -69,6 +69,7 @@ _RETREAT_M = 0.03  # Reset from a grasp: the tips first move this far off the fa
 _FLIP_CLEARANCE_M = 0.006  # the turning edges of a flip clear the table by this [m]
 _TURN_DONE_RAD = 0.1  # a placed primitive's orientation reached within this angle [rad]
 _REGRASP_DONE_RAD = 0.1  # a regrasp turn is put down once within this angle [rad] (Place levels it)
+_REGRASP_WAIT_S = 0.3  # level 4: ... or this long after its reference ended [s]
 _TURN_CLEARANCE_M = 0.008  # a regrasp turn: the object's corners clear the table by this [m]
 _TURN_HEIGHT_M = 0.07  # level 4: centre height of the object during a central turn [m]
 _CENTRAL_TURN_MIN_RAD = 0.3  # level 4: smaller turns happen on the way to the goal [rad]
@@ -80,6 +81,7 @@ _SLIDE_PRESS_M = 0.003  # level 4 centring slide: the centre target this far dow
 _RESET_SETTLE_L4_S = 0.1  # level 4: Reset ends this long after it started at the earliest [s]
 _PLACE_PRESS_M = 0.004  # level 4 Place: the centre target this far below resting height [m]
 _REST_TOL_M = 0.0015  # level 4 Place: resting = centre within this of its resting height [m]
+_REST_WAIT_S = 0.8  # level 4 Place: let go this long after the reference at the latest [s]
 _REST_TILT_RAD = np.radians(1.0)  # level 4 Place: resting = tilt below this [rad]
 
 
@@ -604,11 +606,13 @@ class TriFingerSystem:
             pos_err = float(np.linalg.norm(prim.position - est.position))
             if self._ref.done(self.t) and pos_err < _CARRY_DONE_M:
                 return True
-        elif (
-            prim.kind == "turn"
-        ):  # a regrasp turn: the whole reference, then within _REGRASP_DONE_RAD
+        elif prim.kind == "turn":  # a regrasp turn: the whole reference, then near enough
             if self._ref.done(self.t) and err < _REGRASP_DONE_RAD:
                 return True
+            if self.level == 4 and self._ref.done(self.t):
+                # holding on at the end loosens the grasp (the cube slips): put it down soon
+                over = self.fsm.time_in_state(self.t) - self._ref.duration
+                return over > _REGRASP_WAIT_S
         elif err < _TURN_DONE_RAD:
             return True
         return self.fsm.time_in_state(self.t) > self._ref.duration + 2.0
@@ -651,7 +655,7 @@ class TriFingerSystem:
     def _resting(self) -> bool:
         """Level 4 Place: the object rests flat on the table (centre within _REST_TOL_M of
         its resting height, tilt below _REST_TILT_RAD) for 0.1 s after the reference, or the
-        reference ended 1.5 s ago."""
+        reference ended _REST_WAIT_S ago."""
         if not self._ref.done(self.t):
             return False
         est = self.estimator.estimate
@@ -663,4 +667,4 @@ class TriFingerSystem:
             self._resting_since = self.t
         if self._resting_since is not None and self.t - self._resting_since >= 0.1:
             return True
-        return self.fsm.time_in_state(self.t) > self._ref.duration + 1.5
+        return self.fsm.time_in_state(self.t) > self._ref.duration + _REST_WAIT_S
