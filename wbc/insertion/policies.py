@@ -255,6 +255,10 @@ class HybridPolicy(Policy):
             [-]: the DESCEND correction; gate_predict_s [s], tilt_fraction [-] (tilt within
             ``tilt_fraction`` gap / peg half side [rad]): the gate.
         z_friction_offset_m: extra height [m] of the RISE target (the tip stops below it).
+        rise_overshoot_m: the RISE target is this much [m] above the rise path (a 20 mm
+            stretch pulls the peg up at twice the force: 1 mm below, rise 0.49 -> 0.25 s).
+        insert_rotation_stiffness: rotational stiffness [N·m/rad] in the hole (≤ 50; 10
+            lets the walls straighten a tilted peg: 0.5 mm below, a 96 N jam was gone).
         correction_gain: set-point correction per step on SEARCH / INSERT and of the rotation
             [-] (0..1].
         push_force_n: downward force on the rim [N]; insert_force_n: in the hole [N].
@@ -283,6 +287,8 @@ class HybridPolicy(Policy):
         transfer_speed_m_s: float = 0.3,
         transfer_decel_m_s2: float = 2.0,
         transfer_lead_m: float = 0.012,
+        rise_overshoot_m: float = 0.02,
+        insert_rotation_stiffness: float = 10.0,
         descend_speed_m_s: float = 0.25,
         descend_decel_m_s2: float = 1.5,
         slow_height_m: float = 0.015,
@@ -348,14 +354,22 @@ class HybridPolicy(Policy):
                 "gate_predict_s": gate_predict_s,
                 "descend_gain": descend_gain,
                 "descend_rotation_gain": descend_rotation_gain,
+                "rise_overshoot_m": rise_overshoot_m,
             },
             allow_zero=True,
         )
+        if not 0.0 < insert_rotation_stiffness <= STIFFNESS_MAX[3]:
+            raise InvalidInput(
+                f"insert_rotation_stiffness must be in (0, {STIFFNESS_MAX[3]}] N·m/rad, got "
+                f"{insert_rotation_stiffness!r}"
+            )
         self.clear_height_m = float(clear_height_m)
         self.transfer_step_m = float(transfer_speed_m_s) * 0.1
         self.transfer_speed_m_s = float(transfer_speed_m_s)
         self.transfer_decel_m_s2 = float(transfer_decel_m_s2)
         self.transfer_lead_m = float(transfer_lead_m)
+        self.rise_overshoot_m = float(rise_overshoot_m)
+        self.insert_rotation_stiffness = float(insert_rotation_stiffness)
         self.descend_speed_m_s = float(descend_speed_m_s)
         self.descend_decel_m_s2 = float(descend_decel_m_s2)
         self.slow_height_m = float(slow_height_m)
@@ -422,6 +436,7 @@ class HybridPolicy(Policy):
         g = self.geometry
         self.history = []
         self.target_position = obs.position.copy()
+        self.path = obs.position.copy()  # RISE / TRANSFER: the planned tip path [m]
         self.target_rotation = obs.rotation.copy()
         self.offset_xy = np.zeros(2)  # lateral set-point correction [m]
         self.offset_rad = np.zeros(3)  # rotation set-point correction (world axis-angle)
@@ -471,8 +486,9 @@ class HybridPolicy(Policy):
         g = self.geometry
         height = obs.position[2] - g.surface_z
         if self.phase is HybridPhase.RISE:
-            top = np.r_[self.target_position[:2], self.transfer_z + self.z_friction_offset_m]
-            self.target_position = _toward(self.target_position, top, self.transfer_step_m)
+            top = np.r_[self.path[:2], self.transfer_z + self.z_friction_offset_m]
+            self.path = _toward(self.path, top, self.transfer_step_m)
+            self.target_position = self.path + np.r_[0.0, 0.0, self.rise_overshoot_m]
             self.target_rotation = g.goal.rotation.copy()
             if height >= 0.6 * self.clear_height_m:
                 self._set_phase(HybridPhase.TRANSFER, obs)
@@ -481,13 +497,15 @@ class HybridPolicy(Policy):
             # peg stops short of a target it approaches), braking at ``transfer_decel_m_s2``
             lead = self.transfer_lead_m * self.travel_direction
             above = np.r_[g.hole_position[:2] + lead, self.transfer_z]
-            remaining = float(np.linalg.norm(above - self.target_position))
+            remaining = float(np.linalg.norm(above - self.path))
             speed = min(
-                self.transfer_speed_m_s, np.sqrt(2.0 * self.transfer_decel_m_s2 * remaining)
+                self.transfer_speed_m_s,
+                np.sqrt(2.0 * self.transfer_decel_m_s2 * remaining),
             )
-            self.target_position = _toward(self.target_position, above, 0.1 * speed + 1e-4)
+            self.path = _toward(self.path, above, 0.1 * speed + 1e-4)
+            self.target_position = self.path.copy()
             self.target_rotation = g.goal.rotation.copy()
-            if np.linalg.norm(self.target_position - above) < 1e-9:
+            if np.linalg.norm(self.path - above) < 1e-9:
                 self.offset_xy = lead.copy()
                 self._set_phase(HybridPhase.DESCEND, obs)
         if self.phase is HybridPhase.DESCEND:
@@ -593,11 +611,11 @@ class HybridPolicy(Policy):
             # of the descent, which goes on in the hole (dropping it swings the peg into a
             # wall); stiff sideways
             self.target_position[:2] = g.hole_position[:2] + self.offset_xy
-            stiffness = _stiffness(STIFFNESS_MAX[0])
+            stiffness = _stiffness(STIFFNESS_MAX[0], self.insert_rotation_stiffness)
         else:  # after a rim search the offset is the rim's: compliant, the walls guide
             self.target_position[:2] = g.hole_position[:2]
             self._correct(obs)
-            stiffness = _stiffness(self.inside_stiffness)
+            stiffness = _stiffness(self.inside_stiffness, self.insert_rotation_stiffness)
         self.target_rotation = self._aligned_rotation()
         return self._force_command(stiffness, self.insert_force_n, self.insert_damping)
 
