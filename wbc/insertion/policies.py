@@ -256,9 +256,11 @@ class HybridPolicy(Policy):
             ``tilt_fraction`` gap / peg half side [rad]): the gate.
         z_friction_offset_m: extra height [m] of the RISE target (the tip stops below it).
         rise_overshoot_m: the RISE target is this much [m] above the rise path (a 20 mm
-            stretch pulls the peg up at twice the force: 1 mm below, rise 0.49 -> 0.25 s).
-        insert_rotation_stiffness: rotational stiffness [N·m/rad] in the hole (≤ 50; 10
-            lets the walls straighten a tilted peg: 0.5 mm below, a 96 N jam was gone).
+            stretch pulls the peg up at about twice the force: 1 mm below, seed 0, 10
+            episodes: RISE 0.49 -> 0.25 s, median 2.71 -> 2.36 s).
+        insert_rotation_stiffness: rotational stiffness [N·m/rad] in the hole straight from
+            DESCEND (≤ 50). 10 removed a 96 N jam (0.5 mm below, seed 0, 10 episodes) but
+            not the failures at seed 2 (27/30 either way), so off (50) by default.
         correction_gain: set-point correction per step on SEARCH / INSERT and of the rotation
             [-] (0..1].
         push_force_n: downward force on the rim [N]; insert_force_n: in the hole [N].
@@ -288,7 +290,7 @@ class HybridPolicy(Policy):
         transfer_decel_m_s2: float = 2.0,
         transfer_lead_m: float = 0.012,
         rise_overshoot_m: float = 0.02,
-        insert_rotation_stiffness: float = 10.0,
+        insert_rotation_stiffness: float = ROTATION_STIFFNESS,
         descend_speed_m_s: float = 0.25,
         descend_decel_m_s2: float = 1.5,
         slow_height_m: float = 0.015,
@@ -615,7 +617,7 @@ class HybridPolicy(Policy):
         else:  # after a rim search the offset is the rim's: compliant, the walls guide
             self.target_position[:2] = g.hole_position[:2]
             self._correct(obs)
-            stiffness = _stiffness(self.inside_stiffness, self.insert_rotation_stiffness)
+            stiffness = _stiffness(self.inside_stiffness)
         self.target_rotation = self._aligned_rotation()
         return self._force_command(stiffness, self.insert_force_n, self.insert_damping)
 
