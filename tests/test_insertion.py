@@ -83,8 +83,8 @@ def test_hybrid_inserts_at_1mm_from_a_straight_start(system, geometry):
 
 def test_hybrid_inserts_at_1mm_from_below_the_surface(system, geometry):
     """Below the base's surface beside it: rise first, then across, then down (measured:
-    success in ~4.0 s after a rim search, 10 ms-averaged peak ~21 N: this start is one of
-    the slow ones, the table's median is ~2.7 s)."""
+    success in 1.78 s after a short rim search, 10 ms-averaged peak 11.2 N; before the RISE
+    target overshoot 4.0 s and ~21 N)."""
     rng = np.random.default_rng([0, 10, SCENARIOS.index("below")])  # the table's first start
     start = sample_start("below", geometry, rng)
     assert start[0][2] < geometry.surface_z
@@ -94,8 +94,8 @@ def test_hybrid_inserts_at_1mm_from_below_the_surface(system, geometry):
     assert result.success, result
     assert policy.history[:2] == [HybridPhase.RISE, HybridPhase.TRANSFER]
     assert HybridPhase.INSERT in policy.history
-    assert result.time_s < 4.5
-    assert result.peak_force_10ms_n < 25.0
+    assert result.time_s < 2.5
+    assert result.peak_force_10ms_n < 20.0
 
 
 def test_variable_stiffness_pid_inserts_at_1mm_from_a_straight_start(system, geometry):
@@ -175,6 +175,10 @@ def test_bad_inputs_name_the_choices(system, geometry):
         make_policy("hybrid", geometry, descend_decel_m_s2=-1.0)
     with pytest.raises(InvalidInput, match=r"max_hold_s must be a finite number >= 0.*nan"):
         make_policy("hybrid", geometry, max_hold_s=float("nan"))
+    with pytest.raises(InvalidInput, match=r"rise_overshoot_m must be a finite number >= 0.*-0.01"):
+        make_policy("hybrid", geometry, rise_overshoot_m=-0.01)
+    with pytest.raises(InvalidInput, match=r"insert_rotation_stiffness must be in \(0, 50.0\].*80"):
+        make_policy("hybrid", geometry, insert_rotation_stiffness=80.0)
 
 
 def _observation(geometry: HoleGeometry, offset_m, t: float = 1.0) -> Observation:
@@ -213,3 +217,17 @@ def test_hybrid_falls_back_to_search_when_back_on_the_surface(geometry):
     assert policy.history == [HybridPhase.INSERT, HybridPhase.SEARCH]
     policy(_observation(geometry, (0.0008, 0.0, -0.0002), t=0.6))  # dipped 0.2 mm, 0.8 mm off
     assert policy.phase is HybridPhase.INSERT
+
+
+def test_hybrid_rise_target_overshoots_the_rise_path(geometry):
+    """From below the surface the RISE target is ``rise_overshoot_m`` above the rise path
+    (surface + clear height + z friction offset), straight above the start."""
+    start = _observation(geometry, [0.09, 0.0, -0.015], t=0.0)
+    for overshoot in (0.0, 0.02):
+        policy = make_policy("hybrid", geometry, rise_overshoot_m=overshoot)
+        policy.reset(start)
+        command = policy(start)
+        assert policy.phase is HybridPhase.RISE
+        top = geometry.surface_z + policy.clear_height_m + policy.z_friction_offset_m
+        np.testing.assert_allclose(command.target.translation[2], top + overshoot, atol=1e-12)
+        np.testing.assert_allclose(command.target.translation[:2], start.position[:2], atol=1e-12)
