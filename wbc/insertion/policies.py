@@ -218,7 +218,8 @@ class HybridPolicy(Policy):
     Phases (:class:`HybridPhase`):
 
     * RISE (start below ``surface + clear_height_m`` and not over the hole): the target goes
-      straight up to the clearance height; sideways motion starts once the tip is above it.
+      straight up to the clearance height (the target ``rise_overshoot_m`` above that path,
+      so the spring pulls harder); sideways motion starts once the tip is above 0.6 of it.
     * TRANSFER: a straight line to the point above the hole at the transfer height (the start
       height, at least the clearance height), at ``transfer_speed_m_s`` braking at
       ``transfer_decel_m_s2``, aimed ``transfer_lead_m`` past the hole along the way of
