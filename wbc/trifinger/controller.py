@@ -115,10 +115,16 @@ class Gains:
         level 1-3 gains: the plant needs ~0.2 N and ~0.01 N·m more than the QP's model of the
         grasp says (measured on L4 goal 0: the commanded wrench is realised by the QP's
         forces, the object does not move). So level 4 integrates the orientation error too
-        and lets both integrals grow 10 times larger.
+        and lets both integrals grow 10 times larger. Its turns are faster (2 rad/s, was
+        1.5): two or three grasps must fit in the 15 s episode (three-grasp goals 6 and 13 ran
+        out of time; 2.5 rad/s, or 2 rad/s with the object at 0.2 m/s, dropped the cube in
+        single runs of goals 13 and 16).
         """
         return cls(
-            rotation_ki=1000.0, rotation_integral_limit_rads=0.2, object_integral_limit_ms=0.1
+            rotation_ki=1000.0,
+            rotation_integral_limit_rads=0.2,
+            object_integral_limit_ms=0.1,
+            rotation_speed_radps=2.0,
         )
 
     def replace(self, **changes: float) -> Gains:

@@ -23,6 +23,14 @@ within 0.1 rad; yaw steps put down with Place), re-grasping in between; in the M
 the flips overshoot (the object turns ahead of its reference on the two-finger hinge) and the
 cube often tumbles when let go.
 
+Level 4 placement checks reachability (:class:`~wbc.trifinger.reach.FingerReach`: IK of each
+finger from its configuration, the lower link clear of the object): a finger that cannot reach
+its contact or pre-grasp point costs the placement 100; if no three-finger placement is
+reachable where the cube lies (at the arena edge), two fingers on opposite faces first slide
+it along the table to the arena centre ("centre" primitive); a regrasp turned where the cube
+lies takes a face-up intermediate whose turn-aware grasp is reachable and has no finger on a
+face turning down.
+
 Timeouts of every state, a dropped object (the fingertip sensors lose the object for
 ``drop_time_s``) or a lost grasp go back to Reset, which re-plans from the object's pose.
 """
@@ -322,9 +330,8 @@ class TriFingerSystem:
         mids = face_up_rotations(72)
         worst = np.maximum(rotation_angles(start, mids), rotation_angles(self.goal_rotation, mids))
         best, best_cost = mid, np.inf
-        for k in np.flatnonzero(worst <= self.max_in_hand_rad)[
-            np.argsort(worst[worst <= self.max_in_hand_rad])
-        ]:
+        ok = np.flatnonzero(worst <= self.max_in_hand_rad)
+        for k in ok[np.argsort(worst[ok])]:
             if worst[k] >= best_cost:
                 break  # sorted: no later candidate can beat it (cost >= 0)
             good, c = score(mids[k])
