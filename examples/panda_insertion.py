@@ -131,6 +131,67 @@ def accuracy(episodes: int, seed: int) -> list[dict]:
 
 
 # ---------------------------------------------------------------------- insertion
+#: per process: the InsertionSystem of each clearance (built once, reused by its cells)
+_SYSTEMS: dict[tuple[float, int], InsertionSystem] = {}
+
+
+def _cell(
+    clearance: float,
+    policy_name: str,
+    scenario: str,
+    episodes: int,
+    seed: int,
+    time_limit_s: float,
+    video: Path | None = None,
+    progress=None,
+) -> dict:
+    """One (clearance, policy, scenario) cell: ``episodes`` episodes from its own seeded
+    starts and force noise, so the cell gives the same numbers alone, in a full table, or in
+    a worker process."""
+    key = (clearance, seed)
+    if key not in _SYSTEMS:
+        _SYSTEMS[key] = InsertionSystem(clearance, seed=seed)
+    system = _SYSTEMS[key]
+    geometry = HoleGeometry.of(system)
+    cell_seed = [seed, int(clearance * 10), SCENARIOS.index(scenario)]
+    rng = np.random.default_rng(cell_seed)
+    system.seed_noise(cell_seed + [POLICIES.index(policy_name)])
+    results = []
+    for k in range(episodes):
+        start = sample_start(scenario, geometry, rng)
+        policy = make_policy(policy_name, geometry)
+        recorder = None
+        if video is not None and k == 0:
+            from wbc.render import VideoRecorder
+
+            recorder = VideoRecorder(system.plant, video, fps=30.0)
+        on_tick = recorder.capture if recorder is not None else None
+        results.append(
+            run_episode(system, policy, start, time_limit_s=time_limit_s, on_tick=on_tick)
+        )
+        if recorder is not None:
+            print(f"\nwrote {recorder.close()}", file=sys.stderr)
+        if progress is not None:
+            progress.update()
+    ok = [r for r in results if r.success]
+    return {
+        "clearance_mm": clearance,
+        "policy": policy_name,
+        "scenario": scenario,
+        "episodes": episodes,
+        "success_rate": len(ok) / max(episodes, 1),
+        "completion_times_s": [r.time_s for r in ok],
+        "peak_force_n": [r.peak_force_n for r in results],
+        "peak_force_10ms_n": [r.peak_force_10ms_n for r in results],
+        "final_depth_mm": [r.final_depth_mm for r in results],
+        "final_lateral_mm": [r.final_lateral_mm for r in results],
+    }
+
+
+def _cell_star(args: tuple) -> dict:
+    return _cell(*args)
+
+
 def insertion(
     clearances,
     policies,
@@ -139,54 +200,34 @@ def insertion(
     seed: int,
     time_limit_s: float,
     video: Path | None = None,
+    workers: int = 1,
 ) -> list[dict]:
     """Every (clearance, policy, scenario) cell: success rate, times, peak forces.
 
-    Each cell's starts come from its own seeded generator, so a cell run alone (``--policy
-    --clearance --scenario``) gives the same episodes as in the full table.
+    Each cell's starts and force noise come from its own seeded generators, so a cell run
+    alone (``--policy --clearance --scenario``) gives the same episodes as in the full table,
+    and ``workers`` > 1 (cells in parallel processes) gives the same table as 1.
     """
-    rows = []
-    recorder = None
-    bar = _progress(len(clearances) * len(policies) * len(scenarios) * episodes, "insertion")
-    for clearance in clearances:
-        system = InsertionSystem(clearance, seed=seed)
-        geometry = HoleGeometry.of(system)
-        for policy_name in policies:
-            for scenario in scenarios:
-                rng = np.random.default_rng([seed, int(clearance * 10), SCENARIOS.index(scenario)])
-                results = []
-                for _ in range(episodes):
-                    start = sample_start(scenario, geometry, rng)
-                    policy = make_policy(policy_name, geometry)
-                    on_tick = None
-                    if video is not None and recorder is None and not rows and not results:
-                        from wbc.render import VideoRecorder
+    cells = [
+        (clearance, policy_name, scenario, episodes, seed, time_limit_s)
+        for clearance in clearances
+        for policy_name in policies
+        for scenario in scenarios
+    ]
+    bar = _progress(len(cells) * episodes, "insertion")
+    if workers > 1:
+        import multiprocessing
 
-                        recorder = VideoRecorder(system.plant, video, fps=30.0)
-                        on_tick = recorder.capture
-                    results.append(
-                        run_episode(
-                            system, policy, start, time_limit_s=time_limit_s, on_tick=on_tick
-                        )
-                    )
-                    if on_tick is not None:
-                        print(f"\nwrote {recorder.close()}", file=sys.stderr)
-                    bar.update()
-                ok = [r for r in results if r.success]
-                rows.append(
-                    {
-                        "clearance_mm": clearance,
-                        "policy": policy_name,
-                        "scenario": scenario,
-                        "episodes": episodes,
-                        "success_rate": len(ok) / max(episodes, 1),
-                        "completion_times_s": [r.time_s for r in ok],
-                        "peak_force_n": [r.peak_force_n for r in results],
-                        "peak_force_10ms_n": [r.peak_force_10ms_n for r in results],
-                        "final_depth_mm": [r.final_depth_mm for r in results],
-                        "final_lateral_mm": [r.final_lateral_mm for r in results],
-                    }
-                )
+        with multiprocessing.get_context("spawn").Pool(min(workers, len(cells))) as pool:
+            rows = []
+            for row in pool.imap(_cell_star, cells):
+                rows.append(row)
+                bar.update(episodes)
+    else:
+        rows = [
+            _cell(*cell, video=video if i == 0 else None, progress=bar)
+            for i, cell in enumerate(cells)
+        ]
     bar.close()
     print(
         f"\nInsertion ({episodes} episodes per cell, time limit {time_limit_s} s; peak contact"
@@ -280,9 +321,19 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--video", type=Path, help="film the first insertion episode to this .mp4 file"
     )
+    parser.add_argument(
+        "--workers",
+        type=int,
+        default=1,
+        help="insertion cells run in this many processes (same table as 1; no --video)",
+    )
     args = parser.parse_args(argv)
     if args.episodes < 1:
         parser.error(f"--episodes must be >= 1, got {args.episodes}")
+    if args.workers < 1:
+        parser.error(f"--workers must be >= 1, got {args.workers}")
+    if args.workers > 1 and args.video:
+        parser.error("--video films in the main process: use it with --workers 1")
     tables: dict = {"seed": args.seed, "episodes": args.episodes}
     if args.experiment in ("accuracy", "all"):
         tables["accuracy"] = accuracy(args.episodes, args.seed)
@@ -295,6 +346,7 @@ def main(argv: list[str] | None = None) -> int:
             args.seed,
             args.time_limit,
             args.video,
+            args.workers,
         )
     if args.experiment in ("plot", "all") or (args.plot and args.experiment != "accuracy"):
         traces = sawtooth(args.plot, args.seed, args.time_limit)
