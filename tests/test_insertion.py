@@ -231,3 +231,62 @@ def test_hybrid_rise_target_overshoots_the_rise_path(geometry):
         top = geometry.surface_z + policy.clear_height_m + policy.z_friction_offset_m
         np.testing.assert_allclose(command.target.translation[2], top + overshoot, atol=1e-12)
         np.testing.assert_allclose(command.target.translation[:2], start.position[:2], atol=1e-12)
+
+
+def _contact_wrench_about_tip(system: InsertionSystem) -> tuple[np.ndarray, np.ndarray]:
+    """Force [N] and moment about the peg tip [N·m] the peg applies through its MuJoCo
+    contacts (world), summed from ``mj_contactForce``."""
+    import mujoco
+
+    m, d = system.plant.model, system.plant.data
+    peg = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "peg")
+    tip = system._tip_site.xpos.copy()
+    force, moment, f6 = np.zeros(3), np.zeros(3), np.zeros(6)
+    for i in range(d.ncon):
+        c = d.contact[i]
+        if peg not in (c.geom1, c.geom2):
+            continue
+        mujoco.mj_contactForce(m, d, i, f6)
+        f_world = (1.0 if c.geom1 == peg else -1.0) * (c.frame.reshape(3, 3).T @ f6[:3])
+        force += f_world
+        moment += np.cross(c.pos - tip, f_world)
+    return force, moment
+
+
+def test_wrist_moment_about_the_tip_matches_the_contacts():
+    """A tilted peg pressed onto the hole's edge: the wrench from the wrist sensor (moved to
+    the tip, the peg's weight removed) equals the contact wrench (measured: 2e-5 N·m)."""
+    system = InsertionSystem(1.0, seed=0, force_noise_std_n=0.0, moment_noise_std_nm=0.0)
+    start = system.hole_position + np.array(
+        [system.hole_half_m + 0.2 * system.peg_half_m, 0.003, 0.01]
+    )
+    system.reset_to_tip(start)
+    tilted = HAND_DOWN_ROTATION @ pin.exp3(np.array([0.0, 0.08, 0.0]))
+    stiffness = np.array([800.0, 800.0, 800.0, 40.0, 40.0, 40.0])
+    system.apply_command(Command(pin.SE3(tilted, start - [0.0, 0.0, 0.02]), stiffness))
+    _hold(system, 600)
+    force, moment = _contact_wrench_about_tip(system)
+    assert np.linalg.norm(moment) > 0.1  # an off-centre contact: a real moment
+    np.testing.assert_allclose(system.force_true, force, atol=0.01)
+    np.testing.assert_allclose(system.moment_true, moment, atol=1e-3)
+    obs = system.observe()
+    np.testing.assert_array_equal(obs.moment, system.moment_measured)
+
+
+def test_moment_noise_has_its_own_generator():
+    """The force readings (and so every episode of the policies, which use force only) are
+    the same with and without moment noise."""
+    noisy, clean = (InsertionSystem(1.0, seed=4, moment_noise_std_nm=std) for std in (0.05, 0.0))
+    forces = []
+    for system in (noisy, clean):
+        system.reset()
+        readings = []
+        for _ in range(5):
+            system.tick()
+            readings.append(system.force_measured.copy())
+        forces.append(readings)
+    np.testing.assert_array_equal(np.array(forces[0]), np.array(forces[1]))
+    assert not np.allclose(noisy.moment_measured, noisy.moment_true)
+    np.testing.assert_array_equal(clean.moment_measured, clean.moment_true)
+    with pytest.raises(InvalidInput, match=r"moment_noise_std_nm must be >= 0 \[N·m\], got -1"):
+        InsertionSystem(1.0, moment_noise_std_nm=-1.0)

@@ -67,6 +67,7 @@ PEG_SIZE_FOR_CLEARANCE_MM = {5.0: 25.0, 1.0: 29.0, 0.5: 29.5}
 STIFFNESS_MAX = PANDA_INSERTION_LIMITS.kp_max.copy()
 INTEGRAL_GAIN_MAX = PANDA_INSERTION_LIMITS.ki_max.copy()
 GRAVITY_M_S2 = 9.81
+_MOMENT_STREAM = 104729  # appended to the seed: the moment noise's own generator
 #: default damping of the force-controlled axes [N·s/m]: ~10 mm/s free-space approach at 5 N
 FORCE_DAMPING = 400.0
 #: the policies aim this much deeper [m] than the success depth (30 -> 35 mm in a 40 mm hole)
@@ -123,6 +124,8 @@ class Observation:
         stiffness: stiffness applied now (6,) [N/m ×3, N·m/rad ×3].
         target: the task target now (world).
         goal: the insertion goal pose of the peg tip (world).
+        moment: measured (noisy) moment the peg applies on the environment about the peg
+            tip (3,) [N·m], world axes.
     """
 
     t: float
@@ -133,6 +136,7 @@ class Observation:
     stiffness: np.ndarray
     target: pin.SE3
     goal: pin.SE3
+    moment: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
 
 class InsertionSystem:
@@ -145,6 +149,8 @@ class InsertionSystem:
         plant_friction: joint friction and damping in the plant only (the realism of the
             issue: a PD at 200 N/m misses by centimetres).
         force_noise_std_n: standard deviation [N] of the wrist force reading, per axis.
+        moment_noise_std_nm: standard deviation [N·m] of the wrist moment reading, per axis
+            (its own generator: the force noise is the same with or without it).
         policy_period_s: command period [s] (10 Hz).
         control_period_s: controller period [s] (1 kHz).
         interpolation_s: time [s] over which a new command target is reached.
@@ -166,6 +172,7 @@ class InsertionSystem:
         scene: Scene | None = None,
         plant_friction: bool = True,
         force_noise_std_n: float = 1.0,
+        moment_noise_std_nm: float = 0.05,
         policy_period_s: float = 0.1,
         control_period_s: float = 0.001,
         interpolation_s: float = 0.1,
@@ -188,6 +195,10 @@ class InsertionSystem:
             raise InvalidInput("the scene has no peg: build it with build_panda(peg_size_mm=...)")
         if not (np.isfinite(force_noise_std_n) and force_noise_std_n >= 0):
             raise InvalidInput(f"force_noise_std_n must be >= 0 [N], got {force_noise_std_n!r}")
+        if not (np.isfinite(moment_noise_std_nm) and moment_noise_std_nm >= 0):
+            raise InvalidInput(
+                f"moment_noise_std_nm must be >= 0 [N·m], got {moment_noise_std_nm!r}"
+            )
         for name, value in (
             ("policy_period_s", policy_period_s),
             ("control_period_s", control_period_s),
@@ -209,12 +220,13 @@ class InsertionSystem:
         self.ticks_per_step = int(round(ratio))
         self.interpolation_ticks = max(1, int(round(interpolation_s / control_period_s)))
         self.force_noise_std_n = float(force_noise_std_n)
+        self.moment_noise_std_nm = float(moment_noise_std_nm)
         #: the filtered peak force averages the true force over this many ticks (10 ms)
         self.force_window_ticks = max(1, int(round(0.01 / control_period_s)))
         self.stiffness_rate = _vector6(stiffness_rate, "stiffness_rate")
         if np.any(self.stiffness_rate <= 0):
             raise InvalidInput(f"stiffness_rate must be > 0, got {self.stiffness_rate}")
-        self._rng = np.random.default_rng(seed)
+        self.seed_noise(seed)
 
         self.hole_position = np.asarray(scene.params["hole_position_m"], dtype=float)
         self.surface_z = float(self.hole_position[2])
@@ -256,14 +268,17 @@ class InsertionSystem:
         self.controller.add_task(self.posture, level=2)
         self._site = self.plant.data.site(scene.sites["wrist_ft"])
         self._tip_site = self.plant.data.site(scene.sites["peg_tip"])  # true tip (outcome)
+        self._peg_body = self.plant.data.body("peg")  # its centre of mass: the weight's lever
         self._tip_frame = scene.robot.frame_id("peg_tip")
         self._pdata = scene.robot.model.createData()
         self.reset()
 
     # ------------------------------------------------------------------ episode
     def seed_noise(self, seed: int | None) -> None:
-        """Restart the force-noise generator (``None``: fresh entropy)."""
+        """Restart the force- and moment-noise generators (``None``: fresh entropy)."""
         self._rng = np.random.default_rng(seed)
+        key = None if seed is None else [*np.atleast_1d(seed).tolist(), _MOMENT_STREAM]
+        self._moment_rng = np.random.default_rng(key)
 
     def reset(self, q: np.ndarray | None = None) -> Observation:
         """Put the robot at rest at ``q`` [rad] (default: the home posture above the hole).
@@ -290,7 +305,9 @@ class InsertionSystem:
         self._force_window = np.zeros((self.force_window_ticks, 3))
         self._window_index = 0
         self.force_true = np.zeros(3)
+        self.moment_true = np.zeros(3)
         self.force_measured = self._measure_force(state.sensors)
+        self.moment_measured = self._measure_moment(state.sensors)
         self.last_tau = np.zeros(self.scene.robot.na)
         self.fallbacks = 0
         return self.observe()
@@ -335,6 +352,7 @@ class InsertionSystem:
             rotation=pose.rotation.copy(),
             velocity=twist.copy(),
             force=self.force_measured.copy(),
+            moment=self.moment_measured.copy(),
             stiffness=self.stiffness.copy(),
             target=self.task.target.copy(),
             goal=self.goal.copy(),
@@ -396,7 +414,8 @@ class InsertionSystem:
         self.stiffness += np.clip(self.command.stiffness - self.stiffness, -step, step)
         self.task.set_stiffness(np.clip(self.stiffness, 0.0, STIFFNESS_MAX))
         self.force_measured = self._measure_force(state.sensors)
-        self.task.set_measured_wrench(np.r_[self.force_measured, 0.0, 0.0, 0.0])
+        self.moment_measured = self._measure_moment(state.sensors)
+        self.task.set_measured_wrench(np.r_[self.force_measured, self.moment_measured])
         result = self.controller.solve(state.q, state.v, state.t)
         self.fallbacks += int(result.fallback)
         self.plant.apply(result.tau)
@@ -417,6 +436,23 @@ class InsertionSystem:
         if self.force_noise_std_n == 0.0:
             return self.force_true.copy()
         return self.force_true + self._rng.normal(0.0, self.force_noise_std_n, 3)
+
+    def _measure_moment(self, sensors: dict[str, np.ndarray]) -> np.ndarray:
+        """World moment [N·m] the peg applies on the environment about the peg tip: true
+        (kept) and noisy (returned). Quasi-static balance of the peg: the hand's moment at
+        the sensor plus the levers of the hand's force and of the peg's weight about the tip."""
+        rotation = self._site.xmat.reshape(3, 3)
+        tip = self._tip_site.xpos
+        weight = np.array([0.0, 0.0, -self.peg_mass_kg * GRAVITY_M_S2])
+        hand_force = rotation @ sensors["wrist_force"]
+        self.moment_true = (
+            rotation @ sensors["wrist_torque"]
+            + np.cross(self._site.xpos - tip, hand_force)
+            + np.cross(self._peg_body.xipos - tip, weight)
+        )
+        if self.moment_noise_std_nm == 0.0:
+            return self.moment_true.copy()
+        return self.moment_true + self._moment_rng.normal(0.0, self.moment_noise_std_nm, 3)
 
     # ------------------------------------------------------------------ outcome
     def insertion_depth(self) -> float:
