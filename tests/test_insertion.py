@@ -68,7 +68,7 @@ def test_stiffness_change_keeps_the_torque_continuous(system):
 
 
 def test_hybrid_inserts_at_1mm_from_a_straight_start(system, geometry):
-    """Measured: in 1.24 s without touching the rim (10 ms-averaged peak ~11 N): the lateral
+    """Measured: in 1.40 s without touching the rim (10 ms-averaged peak 7.7 N): the lateral
     set point is corrected all the way down, so the peg enters the 1 mm clearance directly."""
     start = sample_start("straight", geometry, np.random.default_rng(0))
     system.seed_noise(0)
@@ -179,6 +179,10 @@ def test_bad_inputs_name_the_choices(system, geometry):
         make_policy("hybrid", geometry, rise_overshoot_m=-0.01)
     with pytest.raises(InvalidInput, match=r"insert_rotation_stiffness must be in \(0, 50.0\].*80"):
         make_policy("hybrid", geometry, insert_rotation_stiffness=80.0)
+    with pytest.raises(InvalidInput, match=r"unknown phase 'hole'; valid choices: \['rise'"):
+        make_policy("hybrid", geometry, free_tilt_phases=("insert", "hole"))
+    with pytest.raises(InvalidInput, match=r"tilt_damping must be a finite number > 0.*-2"):
+        make_policy("hybrid", geometry, tilt_damping=-2.0)
 
 
 def _observation(geometry: HoleGeometry, offset_m, t: float = 1.0) -> Observation:
@@ -217,6 +221,23 @@ def test_hybrid_falls_back_to_search_when_back_on_the_surface(geometry):
     assert policy.history == [HybridPhase.INSERT, HybridPhase.SEARCH]
     policy(_observation(geometry, (0.0008, 0.0, -0.0002), t=0.6))  # dipped 0.2 mm, 0.8 mm off
     assert policy.phase is HybridPhase.INSERT
+
+
+def test_hybrid_free_tilt_force_controls_the_rotation_in_the_hole(geometry):
+    """Opt-in free_tilt_phases: in INSERT the rotation axes x, y are force controlled to zero
+    moment with tilt_damping, z (yaw) stays position controlled; by default all rotation
+    axes are position controlled."""
+    inside = _observation(geometry, (0.0, 0.0, -0.01), t=0.0)
+    free = make_policy("hybrid", geometry, free_tilt_phases=("insert",), tilt_damping=2.0)
+    default = make_policy("hybrid", geometry)
+    for policy in (free, default):
+        policy.reset(inside)
+        assert policy.phase is HybridPhase.INSERT
+    command = free(inside)
+    np.testing.assert_array_equal(command.force_axes, [False, False, True, True, True, False])
+    np.testing.assert_allclose(command.force_target[3:], 0.0)
+    np.testing.assert_allclose(command.force_damping[3:5], 2.0)
+    np.testing.assert_array_equal(default(inside).force_axes, [0, 0, 1, 0, 0, 0])
 
 
 def test_hybrid_rise_target_overshoots_the_rise_path(geometry):

@@ -241,7 +241,8 @@ class HybridPolicy(Policy):
       hole's axis) is force controlled at ``push_force_n`` down; laterally the set-point
       correction continues plus a Lissajous search of amplitude ``search_amplitude_m``.
     * INSERT (tip below the entrance within the clearance): ``insert_force_n`` down the axis,
-      lateral stiffness ``inside_stiffness`` so the walls guide the peg.
+      lateral stiffness ``inside_stiffness`` so the walls guide the peg (opt-in: the tilt
+      force controlled to zero moment, ``free_tilt_phases``).
 
     Args:
         clear_height_m: tip height above the surface for sideways motion [m].
@@ -278,6 +279,16 @@ class HybridPolicy(Policy):
         caught_depth_m, fallback_s: opt-in: on the rim, a tip dipped this far [m] below the
             surface near the axis counts as entered; in INSERT, a tip back on the surface for
             ``fallback_s`` [s] returns to SEARCH (measured no better, so off by default).
+        free_tilt_phases: phases (of ``"search"``, ``"insert"``) whose rotation axes x, y are
+            force controlled to zero moment about the tip (the measured wrist moment), so the
+            walls square the peg; ``tilt_damping`` [N·m·s/rad] damps them. Off by default:
+            insert only, 0.5 mm below, 20 episodes: seed 0 F10 max 99 -> 60 N but seed 1
+            75 -> 40 % ≤ 20 N (the free peg tilts ~2° in the hole and wedges at ~50 N);
+            search + insert: 17/20 (seed 0).
+        max_hold_s: the gate's longest hover [s]; nearly all releases at 1 mm time out
+            (tilt 1-4°) and still enter, so 0.25 (0.4 before; 1 mm above, 20 episodes seed 1:
+            median 2.00 -> 1.80 s, F10 ≤ 20 N 85 -> 80 %; 1 mm below, 10 episodes seed 0:
+            2.45 -> 2.01 s).
     """
 
     name = "hybrid"
@@ -298,7 +309,7 @@ class HybridPolicy(Policy):
         contact_speed_m_s: float = 0.03,
         hold_height_m: float = 0.0025,
         hover_lead_m: float = 0.001,
-        max_hold_s: float = 0.4,
+        max_hold_s: float = 0.25,
         soft_speed_m_s: float = 0.01,
         soft_lead_m: float = 0.006,
         z_friction_offset_m: float = 0.003,
@@ -327,6 +338,8 @@ class HybridPolicy(Policy):
         search_gain: float = 0.35,
         flip_fraction: float = 0.8,
         flip_error_m: float | None = None,
+        free_tilt_phases: tuple[str, ...] = (),
+        tilt_damping: float = 1.0,
     ):
         super().__init__(geometry)
         if not 0.0 < correction_gain <= 1.0:
@@ -345,6 +358,7 @@ class HybridPolicy(Policy):
                 "search_max_offset_m": search_max_offset_m,
                 "align_fraction": align_fraction,
                 "tilt_fraction": tilt_fraction,
+                "tilt_damping": tilt_damping,
             }
         )
         require_finite(
@@ -403,6 +417,14 @@ class HybridPolicy(Policy):
         self.flip_fraction = float(flip_fraction)
         self.flip_error_m = geometry.gap if flip_error_m is None else float(flip_error_m)
         self.max_offset_rad = np.radians(4.0)
+        names = [phase.value for phase in HybridPhase]
+        bad = [p for p in free_tilt_phases if p not in names]
+        if bad:
+            raise InvalidInput(
+                f"free_tilt_phases: unknown phase {bad[0]!r}; valid choices: {names}"
+            )
+        self.free_tilt_phases = tuple(HybridPhase(p) for p in free_tilt_phases)
+        self.tilt_damping = float(tilt_damping)
         self.push_force_n = float(push_force_n)
         self.push_damping = float(push_damping)
         self.contact_force_n = float(contact_force_n)
@@ -594,7 +616,11 @@ class HybridPolicy(Policy):
         target = pin.SE3(self.target_rotation, self.target_position.copy())
         axes = np.array([0, 0, 1, 0, 0, 0], dtype=bool)
         force = np.array([0.0, 0.0, -push, 0.0, 0.0, 0.0])
-        return Command(target, stiffness, np.zeros(6), axes, force, np.full(6, damping))
+        damp = np.full(6, damping)
+        if self.phase in self.free_tilt_phases:  # zero moment about x, y: the walls square it
+            axes[3:5] = True
+            damp[3:5] = self.tilt_damping
+        return Command(target, stiffness, np.zeros(6), axes, force, damp)
 
     def _search(self, obs: Observation) -> Command:
         g = self.geometry
