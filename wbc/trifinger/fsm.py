@@ -343,37 +343,34 @@ class TriFingerSystem:
         """Level 4: no three-finger placement is reachable at the object's pose and it lies
         more than _CARRY_M from the turn point."""
         reach = self._reach_now
-        if reach is None:
+        if reach is None or self._near_turn_point():
             return False
+        return self._plan_where_it_lies(n_fingers=3, reach=reach).unreachable > 0
+
+    def _near_turn_point(self) -> bool:
+        """The object is within _CARRY_M of the turn point (horizontally)."""
+        xy = self.estimator.estimate.position[:2]
+        return bool(np.linalg.norm(xy - np.asarray(self.turn_point_m[:2])) < _CARRY_M)
+
+    def _plan_where_it_lies(self, **options) -> GraspPlan:
+        """:func:`plan_grasp` at the object's estimated pose (``options`` passed on)."""
         est = self.estimator.estimate
-        if np.linalg.norm(est.position[:2] - np.asarray(self.turn_point_m[:2])) < _CARRY_M:
-            return False
-        plan = plan_grasp(
+        return plan_grasp(
             self.ctrl.object_half_sizes,
             est.position,
             est.rotation,
             tip_radius=self.ctrl.tip_radius,
-            n_fingers=3,
-            reach=reach,
+            **options,
         )
-        return plan.unreachable > 0
 
     def _carry_first(self, mid: np.ndarray) -> bool:
         """Level 4 regrasp, central turn: the turn-aware grasp for ``mid`` needs a face turned
         away from its finger (cos below _CARRY_COS) and the object is more than _CARRY_M from
         the turn point (the fingers reach more faces near the arena centre)."""
-        if not self._central_turn():
+        if not self._central_turn() or self._near_turn_point():
             return False
         est = self.estimator.estimate
-        if np.linalg.norm(est.position[:2] - np.asarray(self.turn_point_m[:2])) < _CARRY_M:
-            return False
-        plan = plan_grasp(
-            self.ctrl.object_half_sizes,
-            est.position,
-            est.rotation,
-            tip_radius=self.ctrl.tip_radius,
-            final_rotation=mid,
-        )
+        plan = self._plan_where_it_lies(final_rotation=mid)
         n = plan.normals_world(est.rotation)[:, :2]
         n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-9)
         d = finger_directions(est.position)[list(plan.fingers)]
