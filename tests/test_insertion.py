@@ -179,7 +179,9 @@ def test_bad_inputs_name_the_choices(system, geometry):
         make_policy("hybrid", geometry, rise_overshoot_m=-0.01)
     with pytest.raises(InvalidInput, match=r"insert_rotation_stiffness must be in \(0, 50.0\].*80"):
         make_policy("hybrid", geometry, insert_rotation_stiffness=80.0)
-    with pytest.raises(InvalidInput, match=r"unknown phase 'hole'; valid choices: \['rise'"):
+    with pytest.raises(
+        InvalidInput, match=r"unknown phase 'hole'; valid choices: \['search', 'insert'\]"
+    ):
         make_policy("hybrid", geometry, free_tilt_phases=("insert", "hole"))
     with pytest.raises(InvalidInput, match=r"tilt_damping must be a finite number > 0.*-2"):
         make_policy("hybrid", geometry, tilt_damping=-2.0)

@@ -70,3 +70,13 @@ def test_hinge_height_is_only_for_elongated_objects():
     plan = plan_grasp(half, np.array([0.0, 0.0, 0.0325]), np.eye(3), n_fingers=2)
     assert len(plan.fingers) == 2
     np.testing.assert_allclose(plan.points_local[:, 2], 0.0, atol=1e-12)
+
+
+@pytest.mark.parametrize("bad", [-0.1, 0.8, float("nan")])
+def test_hinge_height_outside_the_face_is_refused(bad):
+    """Contacts stay within 0.7 of the face's half height: a larger hinge_height is an error,
+    not silently clipped."""
+    from wbc.errors import InvalidInput
+
+    with pytest.raises(InvalidInput, match=r"hinge_height must be in \[0, 0.7\]"):
+        plan_grasp(CUBOID_HALF_M, np.array([0.0, 0.0, 0.01]), np.eye(3), hinge_height=bad)

@@ -417,7 +417,7 @@ class HybridPolicy(Policy):
         self.flip_fraction = float(flip_fraction)
         self.flip_error_m = geometry.gap if flip_error_m is None else float(flip_error_m)
         self.max_offset_rad = np.radians(4.0)
-        names = [phase.value for phase in HybridPhase]
+        names = [HybridPhase.SEARCH.value, HybridPhase.INSERT.value]  # the force-controlled ones
         bad = [p for p in free_tilt_phases if p not in names]
         if bad:
             raise InvalidInput(

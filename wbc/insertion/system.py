@@ -235,6 +235,7 @@ class InsertionSystem:
         self.base_half_m = self.hole_half_m + scene.params["hole_wall_mm"] / 1000.0
         self.peg_half_m = scene.params["peg_size_mm"] / 2000.0
         self.peg_mass_kg = float(scene.params["peg_mass_kg"])
+        self._weight = np.array([0.0, 0.0, -self.peg_mass_kg * GRAVITY_M_S2])  # [N], world
         #: the policies' goal: aligned, ``GOAL_BELOW_SUCCESS_M`` deeper than the success depth
         #: (a spring stopped by friction a few mm short of its target must still count)
         hole_depth_m = scene.params["hole_depth_mm"] / 1000.0
@@ -306,8 +307,7 @@ class InsertionSystem:
         self._window_index = 0
         self.force_true = np.zeros(3)
         self.moment_true = np.zeros(3)
-        self.force_measured = self._measure_force(state.sensors)
-        self.moment_measured = self._measure_moment(state.sensors)
+        self._measure_wrench(state.sensors)
         self.last_tau = np.zeros(self.scene.robot.na)
         self.fallbacks = 0
         return self.observe()
@@ -413,8 +413,7 @@ class InsertionSystem:
         step = self.stiffness_rate * self.control_period_s
         self.stiffness += np.clip(self.command.stiffness - self.stiffness, -step, step)
         self.task.set_stiffness(np.clip(self.stiffness, 0.0, STIFFNESS_MAX))
-        self.force_measured = self._measure_force(state.sensors)
-        self.moment_measured = self._measure_moment(state.sensors)
+        self._measure_wrench(state.sensors)
         self.task.set_measured_wrench(np.r_[self.force_measured, self.moment_measured])
         result = self.controller.solve(state.q, state.v, state.t)
         self.fallbacks += int(result.fallback)
@@ -428,31 +427,26 @@ class InsertionSystem:
         self.peak_force_filtered_n = max(self.peak_force_filtered_n, float(average))
         return result.tau
 
-    def _measure_force(self, sensors: dict[str, np.ndarray]) -> np.ndarray:
-        """World force the peg applies on the environment: true (kept) and noisy (returned)."""
-        rotation = self._site.xmat.reshape(3, 3)
-        weight = np.array([0.0, 0.0, -self.peg_mass_kg * GRAVITY_M_S2])
-        self.force_true = rotation @ sensors["wrist_force"] + weight
-        if self.force_noise_std_n == 0.0:
-            return self.force_true.copy()
-        return self.force_true + self._rng.normal(0.0, self.force_noise_std_n, 3)
-
-    def _measure_moment(self, sensors: dict[str, np.ndarray]) -> np.ndarray:
-        """World moment [N·m] the peg applies on the environment about the peg tip: true
-        (kept) and noisy (returned). Quasi-static balance of the peg: the hand's moment at
-        the sensor plus the levers of the hand's force and of the peg's weight about the tip."""
+    def _measure_wrench(self, sensors: dict[str, np.ndarray]) -> None:
+        """The wrench the peg applies on the environment (world axes), from the wrist sensor
+        (the hand on the peg, site axes) and the peg's weight, quasi-static: the force and the
+        moment about the peg tip, true (``force_true``, ``moment_true``) and noisy
+        (``force_measured``, ``moment_measured``; each noise from its own generator)."""
         rotation = self._site.xmat.reshape(3, 3)
         tip = self._tip_site.xpos
-        weight = np.array([0.0, 0.0, -self.peg_mass_kg * GRAVITY_M_S2])
         hand_force = rotation @ sensors["wrist_force"]
+        self.force_true = hand_force + self._weight
         self.moment_true = (
             rotation @ sensors["wrist_torque"]
             + np.cross(self._site.xpos - tip, hand_force)
-            + np.cross(self._peg_body.xipos - tip, weight)
+            + np.cross(self._peg_body.xipos - tip, self._weight)
         )
-        if self.moment_noise_std_nm == 0.0:
-            return self.moment_true.copy()
-        return self.moment_true + self._moment_rng.normal(0.0, self.moment_noise_std_nm, 3)
+        self.force_measured = self.force_true.copy()
+        if self.force_noise_std_n > 0.0:
+            self.force_measured += self._rng.normal(0.0, self.force_noise_std_n, 3)
+        self.moment_measured = self.moment_true.copy()
+        if self.moment_noise_std_nm > 0.0:
+            self.moment_measured += self._moment_rng.normal(0.0, self.moment_noise_std_nm, 3)
 
     # ------------------------------------------------------------------ outcome
     def insertion_depth(self) -> float:

@@ -255,9 +255,7 @@ class TriFingerSystem:
             if self._needs_centring():
                 # no finger placement reachable where it lies (at the arena edge): two fingers
                 # carry it towards the arena centre first, put it down there, grasp it again
-                centre = np.array(self.turn_point_m, dtype=float)
-                foot = np.r_[centre[:2], est.position[2]]
-                self.primitives.append(Primitive("centre", foot, start, None, True))
+                self.primitives.append(self._move_to_turn_point("centre", start))
             elif self.rotation_strategy == "regrasp":
                 mid, _, _ = regrasp_rotation(
                     start, self.goal_rotation, max_turn_rad=self.max_in_hand_rad
@@ -266,9 +264,7 @@ class TriFingerSystem:
                     if self._carry_first(mid):
                         # a face out of reach here: carry it to the turn point's foot first,
                         # put it down there and grasp it again for the turn
-                        centre = np.array(self.turn_point_m, dtype=float)
-                        foot = np.r_[centre[:2], est.position[2]]
-                        self.primitives.append(Primitive("carry", foot, start, None, True))
+                        self.primitives.append(self._move_to_turn_point("carry", start))
                     else:
                         # turned where it lies: an intermediate whose grasp the fingers reach
                         mid = self._reachable_mid(start, mid)
@@ -287,6 +283,13 @@ class TriFingerSystem:
             self.primitives.append(Primitive("goal", self.goal.position, rotation, None, False))
         else:
             self.primitives = [Primitive("goal", self.goal.position, est.rotation, None, False)]
+
+    def _move_to_turn_point(self, kind: str, rotation: np.ndarray) -> Primitive:
+        """A placed primitive (``"carry"`` lifted, ``"centre"`` slid) that takes the object,
+        at its height now and in ``rotation``, to the turn point's foot."""
+        centre = np.asarray(self.turn_point_m, dtype=float)
+        foot = np.r_[centre[:2], self.estimator.estimate.position[2]]
+        return Primitive(kind, foot, rotation, None, True)
 
     def _reach_fn(self):
         """Level 4: ``reach(finger, points)`` for :func:`plan_grasp` (IK from the current

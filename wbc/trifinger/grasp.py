@@ -38,6 +38,7 @@ __all__ = [
 FINGER_AZIMUTHS_RAD = np.radians([69.2, -50.8, -170.8])
 _FINGER_SIDE_RADIUS_M = 0.19
 _TABLE_CLEARANCE_M = 0.004
+_MAX_SHIFT = 0.7  # contact points stay within this fraction of the face's half height
 _MOVE_THRESHOLD_M = 0.02
 _DOWN_FACE_PENALTY = 6.0  # turn-aware grasp: extra cost per unit of downward face normal
 _AWAY_FACE_PENALTY = 4.0  # turn-aware grasp: extra cost per unit of cos below _AWAY_COS
@@ -209,6 +210,11 @@ def plan_grasp(
         n_fingers = 2 if elongated else 3
     if n_fingers not in (2, 3):
         raise InvalidInput(f"n_fingers must be 2 or 3, got {n_fingers!r}")
+    if not 0.0 <= hinge_height <= _MAX_SHIFT:
+        raise InvalidInput(
+            f"hinge_height must be in [0, {_MAX_SHIFT}] (a fraction of the face's half height), "
+            f"got {hinge_height!r}"
+        )
     position = np.asarray(position, dtype=float)
     normals = face_normals_local()
     normals_w = normals @ rotation.T
@@ -260,6 +266,7 @@ def plan_grasp(
     points_all = normals * half[axis_of][:, None]
     z_all = position[2] + (points_all @ rotation.T)[:, 2]
     up_local = rotation.T @ np.array([0.0, 0.0, 1.0])
+    drop = -hinge_height if n_fingers == 2 and elongated else low_contact
     for f in range(6):  # 6 faces
         in_face = up_local.copy()
         in_face[axis_of[f]] = 0.0  # the face's most vertical in-plane direction
@@ -269,9 +276,9 @@ def plan_grasp(
         in_face /= norm
         rise = float(in_face @ up_local)  # height gained per metre along in_face
         reach_f = float(np.abs(in_face) @ np.where(np.arange(3) == axis_of[f], 0.0, half))
-        drop = -hinge_height if n_fingers == 2 and elongated else low_contact
         wanted_z = max(z_all[f] - drop * reach_f * rise, tip_radius + _TABLE_CLEARANCE_M)
-        shift = np.clip((wanted_z - z_all[f]) / max(rise, 1e-3), -0.7 * reach_f, 0.7 * reach_f)
+        limit = _MAX_SHIFT * reach_f
+        shift = np.clip((wanted_z - z_all[f]) / max(rise, 1e-3), -limit, limit)
         points_all[f] += shift * in_face
     tips_all = points_all + tip_radius * normals
 
