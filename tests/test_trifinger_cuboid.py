@@ -80,3 +80,25 @@ def test_hinge_height_outside_the_face_is_refused(bad):
 
     with pytest.raises(InvalidInput, match=r"hinge_height must be in \[0, 0.7\]"):
         plan_grasp(CUBOID_HALF_M, np.array([0.0, 0.0, 0.01]), np.eye(3), hinge_height=bad)
+
+
+def test_cuboid_grasp_qp_is_solved_by_the_main_solver():
+    """The two-finger grasp QP (the cuboid held, level-1 goal 0) is solved by the controller's
+    main solver (daqp for an elongated object) on every tick, without a failed first try and
+    the backup (proxsuite stopped at its iteration limit on every tick of Goal); a cube keeps
+    proxsuite."""
+    from wbc.trifinger.benchmark import goal_set
+    from wbc.trifinger.controller import TriFingerController
+    from wbc.trifinger.episode import EpisodeConfig, make_scene, run_episode
+
+    assert TriFingerController(make_scene("cube")).solver == "proxsuite"
+    scene = make_scene("cuboid")
+    task = goal_set(1, 1, half_sizes_m=0.5 * np.array(scene.params["cuboid_size_m"]))[0]
+    seen: dict[str, set[str]] = {}
+
+    def record(t, plant, system):
+        seen.setdefault(system.state, set()).update(lv.status for lv in system.result.levels)
+
+    run_episode(task, EpisodeConfig(object="cuboid", seconds=2.2, record=False), on_tick=record)
+    assert "goal" in seen, seen  # the grasp closed (at 1.67 s)
+    assert set().union(*seen.values()) == {"solved"}, seen

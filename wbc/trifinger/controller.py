@@ -230,6 +230,11 @@ class TriFingerController:
         mode: :class:`GraspMode`.
         gains: :class:`Gains`.
         dt: control period [s].
+        solver: the QP solver (:class:`~wbc.controller.WholeBodyController` names); default
+            ``"proxsuite"`` for a cube and ``"daqp"`` for an elongated object (a cuboid): the
+            two-finger grasp QP stops proxsuite at its iteration limit on every tick of Goal
+            (warm, then again cold) before the daqp backup solves it, 9-17 ms per tick
+            instead of ~0.3 ms.
 
     Use: each tick set the references with :meth:`set_free_targets` (no contact) or
     :meth:`set_grasp_references` (after :meth:`grasp`), then :meth:`solve`.
@@ -242,6 +247,7 @@ class TriFingerController:
         gains: Gains | None = None,
         *,
         dt: float = 0.001,
+        solver: str | None = None,
     ):
         if not isinstance(mode, GraspMode):
             raise InvalidInput(
@@ -260,7 +266,13 @@ class TriFingerController:
         self.object_half_sizes = 0.5 * np.array(scene.params[f"{obj}_size_m"])
         self.tip_radius = float(scene.params["tip_radius_m"])
         self.frames = [scene.frames[f"fingertip{i}"] for i in range(3)]
-        self.wbc = WholeBodyController(self.robot, dt=dt)  # torque limits: model effort limits
+        half = self.object_half_sizes
+        if solver is None:
+            solver = "daqp" if half.max() > 1.5 * np.sort(half)[1] else "proxsuite"
+        backup = "daqp" if solver == "proxsuite" else "proxqp"
+        # torque limits: model effort limits
+        self.wbc = WholeBodyController(self.robot, dt=dt, solver=solver, backup_solver=backup)
+        self.solver = solver
         g = self.gains
         self.tip_tasks = [
             FrameTask.position(f"tip{i}", frame, kp=g.tip_kp, kd=g.tip_kd, weight=g.tip_weight)
