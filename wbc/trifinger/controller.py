@@ -127,6 +127,15 @@ class Gains:
             rotation_speed_radps=2.0,
         )
 
+    @classmethod
+    def cuboid(cls) -> Gains:
+        """The defaults for the cuboid at levels 1-3 (16 g, a sixth of the cube's mass): the
+        object error integral may grow 10 times larger (0.1 m·s). The position gains are
+        accelerations, so the same error pushes the light cuboid with a sixth of the force:
+        set down on the table at the goal it stayed 19 mm off (L1 goal 1), the integral
+        capped at 0.01 N of push, less than the table's friction."""
+        return cls(object_integral_limit_ms=0.1)
+
     def replace(self, **changes: float) -> Gains:
         """A copy with some values changed (unknown names raise, listing the valid ones)."""
         names = {f.name for f in fields(self)}

@@ -91,6 +91,12 @@ _PLACE_PRESS_M = 0.004  # level 4 Place: the centre target this far below restin
 _REST_TOL_M = 0.0015  # level 4 Place: resting = centre within this of its resting height [m]
 _REST_WAIT_S = 0.8  # level 4 Place: let go this long after the reference at the latest [s]
 _REST_TILT_RAD = np.radians(1.0)  # level 4 Place: resting = tilt below this [rad]
+_VIA_RADIUS_M = 0.08  # cuboid: carry-first intermediate points within this of the centre [m]
+_VIA_STEP_M = 0.02  # cuboid: ... on a grid of this spacing [m]
+_VIA_TRIES = 25  # cuboid: at most this many intermediate points checked (least detour first)
+_VIA_MARGIN_M = 0.02  # cuboid: the contacts reachable this much beyond the move's end too [m]
+_FACING_COS = 0.0  # cuboid: a face turned further from a finger is out of its reach [-]
+_VIA_DONE_M = 0.02  # cuboid: the object this close to the last intermediate: no second carry [m]
 
 
 def level_rotation(rotation: np.ndarray) -> np.ndarray:
@@ -147,8 +153,12 @@ class TriFingerSystem:
         self.level = int(level)
         self.goal = goal
         self.goal_rotation = _quat_to_rotation(goal.quaternion)
+        half = 0.5 * np.array(scene.params[f"{scene.objects['object']}_size_m"])
+        elongated = bool(half.max() > 1.5 * np.sort(half)[1])
         if gains is None and self.level == 4:
             gains = Gains.level4()
+        elif gains is None and elongated:
+            gains = Gains.cuboid()
         self.ctrl = TriFingerController(scene, mode, gains, dt=dt)
         self.gains = self.ctrl.gains
         self.estimator = ObjectEstimator(filter_gain)
@@ -173,6 +183,11 @@ class TriFingerSystem:
         self._finger_reach = FingerReach(model, self._tip_ids)
         self._q = HOME_CONFIGURATION.copy()
         self._reach_now = None
+        #: an elongated object (the cuboid, two-finger grasp) at levels 1-3: the placement is
+        #: checked for reach where it lies and at the goal; if no pair of fingers reaches
+        #: both, it is carried to a reachable intermediate point first (:meth:`_cuboid_via`)
+        self.cuboid_reach = elongated and self.level != 4
+        self._last_via: np.ndarray | None = None
         self.tip_velocities = np.zeros((3, 3))
         self.touch = np.zeros(3)
         self.t = 0.0
@@ -283,6 +298,12 @@ class TriFingerSystem:
             self.primitives.append(Primitive("goal", self.goal.position, rotation, None, False))
         else:
             self.primitives = [Primitive("goal", self.goal.position, est.rotation, None, False)]
+            via = self._cuboid_via() if self.cuboid_reach else None
+            if via is not None:
+                # no pair of fingers reaches the cuboid both here and at the goal: carry it to
+                # a point from which one does, put it down there, grasp it again
+                self.primitives.insert(0, Primitive("carry", via, est.rotation, None, True))
+                self._last_via = via
 
     def _move_to_turn_point(self, kind: str, rotation: np.ndarray) -> Primitive:
         """A placed primitive (``"carry"`` lifted, ``"centre"`` slid) that takes the object,
@@ -291,14 +312,16 @@ class TriFingerSystem:
         foot = np.r_[centre[:2], self.estimator.estimate.position[2]]
         return Primitive(kind, foot, rotation, None, True)
 
-    def _reach_fn(self):
-        """Level 4: ``reach(finger, points)`` for :func:`plan_grasp` (IK from the current
-        configuration; a posture whose lower link runs into the object is out of reach), or
+    def _reach_fn(self, position: np.ndarray | None = None):
+        """Level 4 and the cuboid: ``reach(finger, points)`` for :func:`plan_grasp` (IK from
+        the current configuration; a posture whose lower link runs into the object, at
+        ``position`` [m] (default: where it is) in its orientation now, is out of reach), or
         None."""
-        if self.level != 4 or not self.reach_check:
+        if not self.reach_check or (self.level != 4 and not self.cuboid_reach):
             return None
         est = self.estimator.estimate
-        box = (est.position.copy(), est.rotation.copy(), self.ctrl.object_half_sizes)
+        at = est.position if position is None else np.asarray(position, dtype=float)
+        box = (at.copy(), est.rotation.copy(), self.ctrl.object_half_sizes)
         q = self._q.copy()
         cache: dict = {}
 
@@ -341,6 +364,67 @@ class TriFingerSystem:
             if good and c + worst[k] < best_cost:
                 best, best_cost = mids[k], c + worst[k]
         return best
+
+    def _two_finger_plan(self, start: np.ndarray, end: np.ndarray, reach) -> GraspPlan:
+        """The cuboid's placement at ``start`` [m] (orientation now) for a move to ``end``
+        [m], checked for reach at both (``reach`` at ``start``, a new one at ``end``)."""
+        return plan_grasp(
+            self.ctrl.object_half_sizes,
+            start,
+            self.estimator.estimate.rotation,
+            goal_position=end,
+            tip_radius=self.ctrl.tip_radius,
+            reach=reach,
+            reach_at_goal=self._reach_beyond(start, end),
+            min_facing_cos=_FACING_COS,
+        )
+
+    def _reach_beyond(self, start: np.ndarray, end: np.ndarray):
+        """Cuboid: ``reach(finger, points)`` of the contact points moved with the object to
+        ``end`` [m]: the larger residual at ``end`` and at _VIA_MARGIN_M further along the
+        move (horizontally; the object PID needs the fingers to reach a little past the
+        end), each with the object there as the obstacle."""
+        end = np.asarray(end, dtype=float)
+        d = end[:2] - np.asarray(start, dtype=float)[:2]
+        n = float(np.linalg.norm(d))
+        beyond = end.copy()
+        if n > 1e-6:
+            beyond[:2] += _VIA_MARGIN_M * d / n
+        at_end, past = self._reach_fn(end), self._reach_fn(beyond)
+        if at_end is None:
+            return None
+
+        def reach(i: int, points: np.ndarray) -> np.ndarray:
+            points = np.asarray(points, dtype=float)
+            return np.maximum(at_end(i, points), past(i, points + (beyond - end)))
+
+        return reach
+
+    def _cuboid_via(self) -> np.ndarray | None:
+        """Cuboid, levels 1-3: None if a pair of fingers reaches it where it lies and at the
+        goal (or it was just carried to an intermediate point); else the intermediate point
+        [m] on the table (within _VIA_RADIUS_M of the centre, least detour first) that a pair
+        reaches from here and from which a pair reaches the goal; None if there is none."""
+        reach = self._reach_now
+        if reach is None:
+            return None
+        start = self.estimator.estimate.position.copy()
+        goal = np.asarray(self.goal.position, dtype=float)
+        if self._two_finger_plan(start, goal, reach).unreachable == 0:
+            return None
+        if self._last_via is not None and np.linalg.norm(start - self._last_via) < _VIA_DONE_M:
+            return None
+        g = np.arange(-_VIA_RADIUS_M, _VIA_RADIUS_M + 1e-9, _VIA_STEP_M)
+        xy = np.stack(np.meshgrid(g, g), axis=-1).reshape(-1, 2)
+        xy = xy[np.linalg.norm(xy, axis=1) <= _VIA_RADIUS_M + 1e-9]
+        detour = np.linalg.norm(xy - start[:2], axis=1) + np.linalg.norm(xy - goal[:2], axis=1)
+        for k in np.argsort(detour + 1e-3 * np.linalg.norm(xy, axis=1))[:_VIA_TRIES]:
+            via = np.r_[xy[k], start[2]]
+            if self._two_finger_plan(start, via, reach).unreachable:
+                continue
+            if self._two_finger_plan(via, goal, self._reach_fn(via)).unreachable == 0:
+                return via
+        return None
 
     def _needs_centring(self) -> bool:
         """Level 4: no three-finger placement is reachable at the object's pose and it lies
@@ -456,6 +540,10 @@ class TriFingerSystem:
         self._make_primitives()  # from the object's pose now: what is left to do
         prim = self._current_primitive()
         goal_p = prim.position if prim.kind == "goal" else None
+        reach_goal = None
+        if self.cuboid_reach and self._reach_now is not None:
+            goal_p = prim.position  # the goal, or a carry's intermediate point
+            reach_goal = self._reach_beyond(est.position, goal_p)
         self.plan = plan_grasp(
             self.ctrl.object_half_sizes,
             est.position,
@@ -467,6 +555,8 @@ class TriFingerSystem:
             final_rotation=prim.rotation if self._turn_aware_grasp() else None,
             n_fingers=2 if prim.kind == "centre" else None,
             reach=self._reach_now,
+            reach_at_goal=reach_goal,
+            min_facing_cos=_FACING_COS if reach_goal is not None else None,
         )
         at_face = self._pregrasp()
         top = est.position[2] + float(np.max(np.abs(est.rotation) @ self.ctrl.object_half_sizes))

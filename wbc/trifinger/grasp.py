@@ -160,6 +160,8 @@ def plan_grasp(
     turn: np.ndarray | None = None,
     final_rotation: np.ndarray | None = None,
     reach: Callable[[int, np.ndarray], np.ndarray] | None = None,
+    reach_at_goal: Callable[[int, np.ndarray], np.ndarray] | None = None,
+    min_facing_cos: float | None = None,
 ) -> GraspPlan:
     """Choose the faces and fingers of a grasp.
 
@@ -198,9 +200,18 @@ def plan_grasp(
             or pre-grasp point (``_PREGRASP_M`` off the face) it cannot reach (residual above
             ``_REACH_TOL_M``) costs ``_UNREACHABLE_PENALTY`` more;
             :attr:`GraspPlan.unreachable` counts such fingers in the plan chosen.
+        reach_at_goal: as ``reach``, for the object at ``goal_position`` in the same
+            orientation (the obstacle there): a finger that cannot reach its contact point
+            moved with the object to the goal costs ``_UNREACHABLE_PENALTY`` more and counts
+            in :attr:`GraspPlan.unreachable` (with ``reach``; needs ``goal_position``).
+        min_facing_cos: with ``reach``: a face whose horizontal normal makes a cosine below
+            this with the direction towards a finger's side (where the object lies) is out of
+            that finger's reach too (the IK alone lets a finger reach around the object to
+            the far face, pushing it with the link).
 
     Raises:
-        InvalidInput: bad sizes or n_fingers.
+        InvalidInput: bad sizes or n_fingers, ``reach_at_goal`` without ``reach`` and
+            ``goal_position``.
     """
     half = np.asarray(half_sizes, dtype=float)
     if half.shape != (3,) or not np.all(half > 0):
@@ -214,6 +225,11 @@ def plan_grasp(
         raise InvalidInput(
             f"hinge_height must be in [0, {_MAX_SHIFT}] (a fraction of the face's half height), "
             f"got {hinge_height!r}"
+        )
+    if reach_at_goal is not None and (reach is None or goal_position is None):
+        raise InvalidInput(
+            "reach_at_goal needs reach and goal_position, got "
+            f"reach={reach!r}, goal_position={goal_position!r}"
         )
     position = np.asarray(position, dtype=float)
     normals = face_normals_local()
@@ -292,6 +308,13 @@ def plan_grasp(
         for i in range(3):
             res = np.asarray(reach(i, points), dtype=float).reshape(2, -1).max(axis=0)
             unreachable[faces_used, i] = res > _REACH_TOL_M
+            if min_facing_cos is not None:
+                facing = nxy[faces_used] @ finger_directions(position)[i]
+                unreachable[faces_used, i] |= facing < min_facing_cos
+            if reach_at_goal is not None:
+                shift = np.asarray(goal_position, dtype=float) - position
+                res_goal = np.asarray(reach_at_goal(i, tips_w + shift), dtype=float)
+                unreachable[faces_used, i] |= res_goal > _REACH_TOL_M
         penalty = _UNREACHABLE_PENALTY * unreachable
 
     turned = None
