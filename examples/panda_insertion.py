@@ -85,8 +85,11 @@ def _mean_std(values) -> str:
 
 
 # ---------------------------------------------------------------------- accuracy
-def accuracy(episodes: int, seed: int) -> list[dict]:
-    """Random targets in a 10 cm box, held 3 s: translation [mm] and rotation [deg] errors."""
+def accuracy(episodes: int, seed: int, friction_compensation: bool = False) -> list[dict]:
+    """Random targets in a 10 cm box, held 3 s: translation [mm] and rotation [deg] errors.
+
+    ``friction_compensation``: with the observer's joint-friction feed-forward (off by
+    default: the published table is about PD / PID against the friction)."""
     system = InsertionSystem(1.0)
     rng = np.random.default_rng(seed)
     targets = ACCURACY_CENTRE_M + rng.uniform(-0.05, 0.05, (episodes, 3))
@@ -99,7 +102,10 @@ def accuracy(episodes: int, seed: int) -> list[dict]:
             trans, rot = [], []
             for target in targets:
                 system.reset()
-                system.apply_command(Command(pin.SE3(HAND_DOWN_ROTATION, target), stiffness, ki))
+                target_pose = pin.SE3(HAND_DOWN_ROTATION, target)
+                command = Command(target_pose, stiffness, ki)
+                command.friction_compensation = friction_compensation
+                system.apply_command(command)
                 for _ in range(int(round(ACCURACY_HOLD_S / system.policy_period_s))):
                     system.step()
                 pose = system.true_tip_pose()
@@ -116,7 +122,8 @@ def accuracy(episodes: int, seed: int) -> list[dict]:
                 }
             )
     bar.close()
-    print(f"\nAccuracy: {episodes} random targets in a 10 cm box, held {ACCURACY_HOLD_S} s")
+    comp = ", friction compensation on" if friction_compensation else ""
+    print(f"\nAccuracy: {episodes} random targets in a 10 cm box, held {ACCURACY_HOLD_S} s{comp}")
     print(
         f"{'controller':<10} {'K_P [N/m]':>9} {'transl. [mm]':>16} {'rot. [deg]':>14} "
         f"{'published [mm]':>15}"
@@ -322,6 +329,11 @@ def main(argv: list[str] | None = None) -> int:
         "--video", type=Path, help="film the first insertion episode to this .mp4 file"
     )
     parser.add_argument(
+        "--friction-compensation",
+        action="store_true",
+        help="accuracy experiment with the observer's friction feed-forward (default: off)",
+    )
+    parser.add_argument(
         "--workers",
         type=int,
         default=1,
@@ -336,7 +348,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--video films in the main process: use it with --workers 1")
     tables: dict = {"seed": args.seed, "episodes": args.episodes}
     if args.experiment in ("accuracy", "all"):
-        tables["accuracy"] = accuracy(args.episodes, args.seed)
+        tables["accuracy"] = accuracy(args.episodes, args.seed, args.friction_compensation)
     if args.experiment in ("insertion", "all"):
         tables["insertion"] = insertion(
             args.clearance or list(CLEARANCES_MM),

@@ -26,6 +26,15 @@ Plant: MuJoCo with the joint friction and damping of ``build_panda(plant_frictio
 (unknown to the controller), and a wrist force reading with Gaussian noise
 (``force_noise_std_n``, default 1 N: 95 % of the readings within ±2 N).
 
+Joint-friction compensation (per command, ``Command.friction_compensation``; off by
+default): a :class:`~wbc.observer.MomentumObserver` (bandwidth ``observer_gain``) is given the
+applied torque plus ``J_tipᵀ w`` of the measured wrist wrench (the environment on the peg,
+about the tip: minus the wrench of the convention below), so its estimate ``r`` is the joint
+torque neither the model nor the sensor explains, i.e. the plant's joint friction, low-passed;
+``−clip(r, ±friction_limit_nm)`` is added to the QP torque (then clipped to the effort
+limits). It uses what a real Panda has: q, v, the commanded torque, the model, the wrist F/T.
+With it off the torque is the QP's, bit for bit as before.
+
 Force convention everywhere in this package: the force **the peg applies on the environment**,
 world axes [N], obtained from the wrist sensor (the force the hand applies on the peg, hand
 axes) as ``R_site f_sensor + m_peg g``; with the peg in free space it reads zero.
@@ -43,6 +52,7 @@ from wbc.errors import InvalidInput, InvalidShape
 from wbc.impedance import CartesianImpedance
 from wbc.models.panda import HAND_DOWN_ROTATION, build_panda, solve_peg_tip_ik
 from wbc.models.scene import Scene
+from wbc.observer import MomentumObserver
 from wbc.pid import PANDA_INSERTION_LIMITS, bounded_gain
 from wbc.plant import MujocoPlant
 from wbc.tasks.hybrid_force_position_task import HybridForcePositionTask
@@ -101,6 +111,10 @@ class Command:
             the force-controlled axes, world axes (e.g. ``(0, 0, -5, 0, 0, 0)`` pushes down).
         force_damping: (6,) damping [N·s/m; N·m·s/rad] of the force-controlled axes (sets
             the free-space speed ``≈ 1.5 |f*| / d`` before contact).
+        friction_compensation: add the joint-friction feed-forward of the momentum observer
+            (see :class:`InsertionSystem`). Off by default, so the PD / PID / variable-stiffness
+            policies meet the friction the issue wants them to meet; the hybrid policy turns
+            it on.
     """
 
     target: pin.SE3
@@ -109,6 +123,7 @@ class Command:
     force_axes: np.ndarray = field(default_factory=lambda: np.zeros(6, dtype=bool))
     force_target: np.ndarray = field(default_factory=lambda: np.zeros(6))
     force_damping: np.ndarray = field(default_factory=lambda: np.full(6, FORCE_DAMPING))
+    friction_compensation: bool = False
 
 
 @dataclass
@@ -158,6 +173,10 @@ class InsertionSystem:
             [N/(m·s) ×3, N·m/(rad·s) ×3] (default: 0 → max in 20 ms).
         integral_limit: bound of the impedance integral ``e_I`` (6,) [m·s ×3, rad·s ×3].
         posture_kp: posture task gain [1/s²] (level 2).
+        observer_gain: bandwidth [1/s] of the friction observer (``Command.friction_compensation``).
+        friction_limit_nm: (7,) or scalar clip [N·m] of the friction feed-forward (default:
+            the plant's dry friction + its damping at 1 rad/s, from ``scene.params``; zero
+            without plant friction).
         seed: seed of the force noise.
 
     Raises:
@@ -179,6 +198,8 @@ class InsertionSystem:
         stiffness_rate=(5e4, 5e4, 5e4, 2.5e3, 2.5e3, 2.5e3),
         integral_limit=(0.5, 0.5, 0.5, 0.2, 0.2, 0.2),
         posture_kp: float = 25.0,
+        observer_gain: float = 50.0,
+        friction_limit_nm=None,
         seed: int = 0,
     ):
         if scene is None:
@@ -227,6 +248,17 @@ class InsertionSystem:
         if np.any(self.stiffness_rate <= 0):
             raise InvalidInput(f"stiffness_rate must be > 0, got {self.stiffness_rate}")
         self.seed_noise(seed)
+        nv = scene.robot.model.nv
+        if friction_limit_nm is None:
+            names = scene.robot.joint_names
+            dry = scene.params.get("plant_frictionloss_nm") or {}
+            viscous = scene.params.get("plant_damping_nms") or {}
+            friction_limit_nm = [dry.get(n, 0.0) + 1.0 * viscous.get(n, 0.0) for n in names]
+        limit = np.broadcast_to(np.asarray(friction_limit_nm, dtype=float), (nv,)).copy()
+        if not np.all(np.isfinite(limit) & (limit >= 0)):
+            raise InvalidInput(f"friction_limit_nm must be finite and >= 0 [N·m], got {limit}")
+        self.friction_limit_nm = limit
+        self.observer = MomentumObserver(scene.robot.model, gain=observer_gain)
 
         self.hole_position = np.asarray(scene.params["hole_position_m"], dtype=float)
         self.surface_z = float(self.hole_position[2])
@@ -309,6 +341,8 @@ class InsertionSystem:
         self.moment_true = np.zeros(3)
         self._measure_wrench(state.sensors)
         self.last_tau = np.zeros(self.scene.robot.na)
+        self.friction_estimate = np.zeros(self.scene.robot.na)  # [N·m], 0 while off
+        self._observing = False
         self.fallbacks = 0
         return self.observe()
 
@@ -388,7 +422,13 @@ class InsertionSystem:
         self.task.set_force_target(force_target)
         self.task.force_damping = force_damping
         self.command = Command(
-            command.target.copy(), stiffness, ki, axes, force_target, force_damping
+            command.target.copy(),
+            stiffness,
+            ki,
+            axes,
+            force_target,
+            force_damping,
+            bool(command.friction_compensation),
         )
 
     def step(self, command: Command | None = None) -> Observation:
@@ -417,15 +457,43 @@ class InsertionSystem:
         self.task.set_measured_wrench(np.r_[self.force_measured, self.moment_measured])
         result = self.controller.solve(state.q, state.v, state.t)
         self.fallbacks += int(result.fallback)
-        self.plant.apply(result.tau)
+        tau = result.tau
+        if self.command.friction_compensation:
+            tau = self._compensate(state, tau)
+        elif self._observing:
+            self._observing = False
+            self.friction_estimate = np.zeros_like(self.friction_estimate)
+        self.plant.apply(tau)
         self.plant.step()
-        self.last_tau = result.tau
+        self.last_tau = tau
         self.peak_force_n = max(self.peak_force_n, float(np.linalg.norm(self.force_true)))
         self._force_window[self._window_index] = self.force_true
         self._window_index = (self._window_index + 1) % self._force_window.shape[0]
         average = np.linalg.norm(self._force_window.mean(axis=0))
         self.peak_force_filtered_n = max(self.peak_force_filtered_n, float(average))
         return result.tau
+
+    def _compensate(self, state, tau_qp: np.ndarray) -> np.ndarray:
+        """The QP torque plus the friction feed-forward, within the effort limits."""
+        if not self._observing:  # switched on now: the observer starts at rest, r = 0
+            self.observer.reset(state.q, state.v)
+            self._observing = True
+        else:
+            jac = pin.computeFrameJacobian(
+                self.scene.robot.model,
+                self._pdata,
+                state.q,
+                self._tip_frame,
+                pin.ReferenceFrame.LOCAL_WORLD_ALIGNED,
+            )
+            # the wrench of the environment on the peg, about the tip: minus the measured one
+            contact = -(jac.T @ np.r_[self.force_measured, self.moment_measured])
+            r = self.observer.update(
+                state.q, state.v, self.last_tau + contact, self.control_period_s
+            )
+            self.friction_estimate = np.clip(r, -self.friction_limit_nm, self.friction_limit_nm)
+        limit = self.scene.robot.effort_limit
+        return np.clip(tau_qp - self.friction_estimate, -limit, limit)
 
     def _measure_wrench(self, sensors: dict[str, np.ndarray]) -> None:
         """The wrench the peg applies on the environment (world axes), from the wrist sensor
