@@ -365,9 +365,12 @@ class TriFingerSystem:
                 best, best_cost = mids[k], c + worst[k]
         return best
 
-    def _two_finger_plan(self, start: np.ndarray, end: np.ndarray, reach) -> GraspPlan:
+    def _two_finger_plan(
+        self, start: np.ndarray, end: np.ndarray, reach, margin_m: float = 0.0
+    ) -> GraspPlan:
         """The cuboid's placement at ``start`` [m] (orientation now) for a move to ``end``
-        [m], checked for reach at both (``reach`` at ``start``, a new one at ``end``)."""
+        [m], checked for reach at both (``reach`` at ``start``, a new one at ``end`` and
+        ``margin_m`` past it)."""
         return plan_grasp(
             self.ctrl.object_half_sizes,
             start,
@@ -375,21 +378,21 @@ class TriFingerSystem:
             goal_position=end,
             tip_radius=self.ctrl.tip_radius,
             reach=reach,
-            reach_at_goal=self._reach_beyond(start, end),
+            reach_at_goal=self._reach_beyond(start, end, margin_m),
             min_facing_cos=_FACING_COS,
         )
 
-    def _reach_beyond(self, start: np.ndarray, end: np.ndarray):
+    def _reach_beyond(self, start: np.ndarray, end: np.ndarray, margin_m: float = 0.0):
         """Cuboid: ``reach(finger, points)`` of the contact points moved with the object to
-        ``end`` [m]: the larger residual at ``end`` and at _VIA_MARGIN_M further along the
-        move (horizontally; the object PID needs the fingers to reach a little past the
-        end), each with the object there as the obstacle."""
+        ``end`` [m]: the larger residual at ``end`` and at ``margin_m`` further along the
+        move (horizontally; a carry to an intermediate point checks _VIA_MARGIN_M: at the edge
+        of the reach it stopped short), each with the object there as the obstacle."""
         end = np.asarray(end, dtype=float)
         d = end[:2] - np.asarray(start, dtype=float)[:2]
         n = float(np.linalg.norm(d))
         beyond = end.copy()
         if n > 1e-6:
-            beyond[:2] += _VIA_MARGIN_M * d / n
+            beyond[:2] += margin_m * d / n
         at_end, past = self._reach_fn(end), self._reach_fn(beyond)
         if at_end is None:
             return None
@@ -420,7 +423,7 @@ class TriFingerSystem:
         detour = np.linalg.norm(xy - start[:2], axis=1) + np.linalg.norm(xy - goal[:2], axis=1)
         for k in np.argsort(detour + 1e-3 * np.linalg.norm(xy, axis=1))[:_VIA_TRIES]:
             via = np.r_[xy[k], start[2]]
-            if self._two_finger_plan(start, via, reach).unreachable:
+            if self._two_finger_plan(start, via, reach, _VIA_MARGIN_M).unreachable:
                 continue
             if self._two_finger_plan(via, goal, self._reach_fn(via)).unreachable == 0:
                 return via
@@ -543,7 +546,8 @@ class TriFingerSystem:
         reach_goal = None
         if self.cuboid_reach and self._reach_now is not None:
             goal_p = prim.position  # the goal, or a carry's intermediate point
-            reach_goal = self._reach_beyond(est.position, goal_p)
+            margin = _VIA_MARGIN_M if prim.kind == "carry" else 0.0
+            reach_goal = self._reach_beyond(est.position, goal_p, margin)
         self.plan = plan_grasp(
             self.ctrl.object_half_sizes,
             est.position,
