@@ -102,3 +102,91 @@ def test_cuboid_grasp_qp_is_solved_by_the_main_solver():
     run_episode(task, EpisodeConfig(object="cuboid", seconds=2.2, record=False), on_tick=record)
     assert "goal" in seen, seen  # the grasp closed (at 1.67 s)
     assert set().union(*seen.values()) == {"solved"}, seen
+
+
+def _cuboid_system(level: int, goal: int):
+    """A TriFingerSystem for a cuboid task, its estimate at the start pose (home posture)."""
+    from wbc.models.trifinger import HOME_CONFIGURATION
+    from wbc.trifinger.benchmark import goal_set
+    from wbc.trifinger.episode import make_scene
+    from wbc.trifinger.fsm import TriFingerSystem
+
+    scene = make_scene("cuboid")
+    half = 0.5 * np.array(scene.params["cuboid_size_m"])
+    task = goal_set(level, goal + 1, half_sizes_m=half)[goal]
+    system = TriFingerSystem(scene, task.goal, level)
+    camera = (task.start.position.copy(), task.start.quaternion.copy(), 0.0)
+    system.estimator.update(0.0, camera, system.home_tips, np.zeros((3, 3)))
+    system._q = HOME_CONFIGURATION.copy()
+    system._reach_now = system._reach_fn()
+    return system, task, half
+
+
+def _reached_by_ik(system, fingers, targets) -> np.ndarray:
+    """Distance [m] of each finger's tip from its target, by forward kinematics of the IK."""
+    from wbc.models.trifinger import HOME_CONFIGURATION
+
+    reach = system._finger_reach
+    goal = system.home_tips.copy()
+    goal[list(fingers)] = targets
+    q, _ = reach.solve(HOME_CONFIGURATION, goal)
+    m, d = reach.model, reach.data
+    pin.framesForwardKinematics(m, d, q)
+    tips = np.array([d.oMf[f].translation for f in reach.tip_frame_ids])
+    return np.linalg.norm(tips[list(fingers)] - targets, axis=1)
+
+
+def test_cuboid_placement_reaches_the_goal_too():
+    """Level-3 goal 6 (start near the arena's +x+y edge, goal 7 cm away, 5.7 cm up): the
+    placement that is best for the directions alone (fingers 1, 2) has a finger that cannot
+    reach the cuboid where it lies; the reach-aware plan's contacts are reached there and,
+    moved with the cuboid, at the goal (forward kinematics of the IK within 1 mm), and no
+    finger is on a face turned away from it."""
+    from wbc.trifinger.grasp import finger_directions
+
+    system, task, half = _cuboid_system(3, 6)
+    start, goal = task.start.position, task.goal.position
+    rotation = system.estimator.estimate.rotation
+    plain = plan_grasp(half, start, rotation, goal_position=goal)
+    plan = system._two_finger_plan(start, goal, system._reach_now)
+    assert plan.unreachable == 0 and plan.fingers != plain.fingers, (plan, plain)
+    for p in (start, goal):
+        assert np.all(_reached_by_ik(system, plan.fingers, plan.tips_world(p, rotation)) < 1e-3)
+    assert np.any(_reached_by_ik(system, plain.fingers, plain.tips_world(start, rotation)) > 0.01)
+    facing = np.sum(
+        plan.normals_world(rotation)[:, :2] * finger_directions(start)[list(plan.fingers)], axis=1
+    )
+    assert np.all(facing > 0.0), facing
+
+
+def test_cuboid_out_of_reach_goal_is_carried_to_a_reachable_point_first():
+    """Level-1 goal 1 (start at the arena's -x edge, goal 21 cm away at the other side): no
+    pair of fingers reaches the cuboid at both; the carry goes to a point on the table that
+    a pair reaches from the start (and 2 cm past), and from which a pair reaches the goal
+    (forward kinematics of the IK within 1 mm at every end)."""
+    system, task, _ = _cuboid_system(1, 1)
+    start, goal = task.start.position, task.goal.position
+    rotation = system.estimator.estimate.rotation
+    assert system._two_finger_plan(start, goal, system._reach_now).unreachable > 0
+    via = system._cuboid_via()
+    assert via is not None
+    assert abs(via[2] - start[2]) < 1e-12 and np.linalg.norm(via[:2]) <= 0.08 + 1e-9
+    first = system._two_finger_plan(start, via, system._reach_now, 0.02)
+    second = system._two_finger_plan(via, goal, system._reach_fn(via))
+    assert first.unreachable == 0 and second.unreachable == 0
+    for plan, ends in ((first, (start, via)), (second, (via, goal))):
+        for p in ends:
+            assert np.all(_reached_by_ik(system, plan.fingers, plan.tips_world(p, rotation)) < 1e-3)
+    # the primitives: carry to that point, put down, then the goal
+    system._make_primitives()
+    assert [p.kind for p in system.primitives] == ["carry", "goal"]
+    np.testing.assert_allclose(system.primitives[0].position, via)
+
+
+def test_reach_at_goal_needs_reach_and_a_goal():
+    from wbc.errors import InvalidInput
+
+    with pytest.raises(InvalidInput, match="reach_at_goal needs reach and goal_position"):
+        plan_grasp(
+            CUBOID_HALF_M, np.array([0.0, 0.0, 0.01]), np.eye(3), reach_at_goal=lambda i, p: p
+        )
