@@ -22,6 +22,7 @@ from wbc.insertion import (
     make_policy,
     run_episode,
     run_reset,
+    run_to_target,
     sample_start,
 )
 from wbc.models.panda import HAND_DOWN_ROTATION
@@ -313,3 +314,76 @@ def test_moment_noise_has_its_own_generator():
     np.testing.assert_array_equal(clean.moment_measured, clean.moment_true)
     with pytest.raises(InvalidInput, match=r"moment_noise_std_nm must be >= 0 \[N·m\], got -1"):
         InsertionSystem(1.0, moment_noise_std_nm=-1.0)
+
+
+def _plant_joint_friction(system: InsertionSystem) -> np.ndarray:
+    """The plant's joint friction torque now (7,) [N·m]: the dry-friction constraint rows
+    (not the contacts) plus the joint damping."""
+    import mujoco
+
+    m, d = system.plant.model, system.plant.data
+    friction = np.zeros(m.nv)
+    rows = d.efc_type == mujoco.mjtConstraint.mjCNSTR_FRICTION_DOF
+    np.add.at(friction, d.efc_id[rows], d.efc_force[rows])
+    return (friction + d.qfrc_passive)[system.plant._mj_dadr]
+
+
+def test_friction_estimate_in_contact_is_the_joint_friction():
+    """Pressing 10 N on the base's top (J^T f up to 4.8 N·m on joint 2): the observer, given
+    the wrist wrench, estimates the joint friction only, within 0.33 N·m (measured) of its
+    low-pass at K_O = 50 1/s (at the default 500 1/s the 1 N force noise passes: 1.8 N·m)."""
+    system = InsertionSystem(1.0, seed=0, observer_gain=50.0)
+    start = system.hole_position + np.array([0.0, system.hole_half_m + 0.01, 0.005])
+    system.reset_to_tip(start)
+    command = Command(
+        pin.SE3(HAND_DOWN_ROTATION, start - [0.0, 0.0, 0.03]),
+        np.array([1000.0, 1000.0, 1000.0, 50.0, 50.0, 50.0]),
+        force_axes=np.array([0, 0, 1, 0, 0, 0], dtype=bool),
+        force_target=np.array([0.0, 0.0, -10.0, 0.0, 0.0, 0.0]),
+        friction_compensation=True,
+    )
+    system.apply_command(command)
+    low_pass, errors = np.zeros(7), []
+    alpha = system.observer.gain * system.control_period_s  # the observer's low-pass
+    for k in range(800):
+        system.tick()
+        low_pass += alpha * (_plant_joint_friction(system) - low_pass)
+        if k >= 400:
+            errors.append(system.friction_estimate - low_pass)
+    assert system.force_true[2] == pytest.approx(-10.0, abs=0.5)  # on the surface, pressing
+    jac = pin.computeFrameJacobian(
+        system.scene.robot.model,
+        system._pdata,
+        system.plant.read().q,
+        system._tip_frame,
+        pin.ReferenceFrame.LOCAL_WORLD_ALIGNED,
+    )
+    assert np.max(np.abs(jac.T @ np.r_[system.force_true, system.moment_true])) > 4.0
+    assert np.max(np.abs(errors)) < 0.45
+    assert np.all(np.abs(system.friction_estimate) <= system.friction_limit_nm)
+
+
+def test_friction_compensation_removes_the_pd_miss():
+    """PD at 200 N/m, a target 3 cm away, held 2 s: the friction stops it centimetres short;
+    with the compensation it arrives within 2 mm (measured 20.6 -> 0.63 mm)."""
+    system = InsertionSystem(1.0, seed=0)
+    home = home_pose(system)
+    target = pin.SE3(HAND_DOWN_ROTATION, home.translation + np.array([0.03, 0.0, 0.0]))
+    stiffness = np.array([200.0, 200.0, 200.0, 50.0, 50.0, 50.0])
+    errors = []
+    for compensate in (False, True):
+        system.reset()
+        command = Command(target, stiffness, friction_compensation=compensate)
+        pose, _ = run_to_target(system, command, 2.0)
+        errors.append(np.linalg.norm(pose.translation - target.translation))
+        if not compensate:
+            np.testing.assert_array_equal(system.friction_estimate, 0.0)
+    assert errors[0] > 0.01
+    assert errors[1] < 0.002
+
+
+def test_friction_limit_is_validated():
+    with pytest.raises(InvalidInput, match="friction_limit_nm must be finite and >= 0"):
+        InsertionSystem(1.0, friction_limit_nm=-1.0)
+    with pytest.raises(InvalidInput, match="gain must be finite and > 0"):
+        InsertionSystem(1.0, observer_gain=0.0)

@@ -285,6 +285,9 @@ class HybridPolicy(Policy):
             insert only, 0.5 mm below, 20 episodes: seed 0 F10 max 99 -> 60 N but seed 1
             75 -> 40 % ≤ 20 N (the free peg tilts ~2° in the hole and wedges at ~50 N);
             search + insert: 17/20 (seed 0).
+        friction_compensation: every command asks the system for the momentum observer's
+            joint-friction feed-forward (:class:`~wbc.insertion.system.Command`); on by
+            default (the fixed-gain and variable-stiffness policies leave it off).
         max_hold_s: the gate's longest hover [s]; nearly all releases at 1 mm time out
             (tilt 1-4°) and still enter, so 0.25 (0.4 before; 1 mm above, 20 episodes seed 1:
             median 2.00 -> 1.80 s, F10 ≤ 20 N 85 -> 80 %; 1 mm below, 10 episodes seed 0:
@@ -300,7 +303,7 @@ class HybridPolicy(Policy):
         clear_height_m: float = 0.012,
         transfer_speed_m_s: float = 0.3,
         transfer_decel_m_s2: float = 2.0,
-        transfer_lead_m: float = 0.012,
+        transfer_lead_m: float = 0.0,
         rise_overshoot_m: float = 0.02,
         insert_rotation_stiffness: float = ROTATION_STIFFNESS,
         descend_speed_m_s: float = 0.25,
@@ -314,7 +317,7 @@ class HybridPolicy(Policy):
         soft_lead_m: float = 0.006,
         z_friction_offset_m: float = 0.003,
         max_lead_m: float = 0.012,
-        descend_gain: float = 0.6,
+        descend_gain: float = 0.2,
         predict_s: float = 0.1,
         gate_predict_s: float = 0.03,
         align_fraction: float = 0.8,
@@ -340,8 +343,10 @@ class HybridPolicy(Policy):
         flip_error_m: float | None = None,
         free_tilt_phases: tuple[str, ...] = (),
         tilt_damping: float = 1.0,
+        friction_compensation: bool = True,
     ):
         super().__init__(geometry)
+        self.friction_compensation = bool(friction_compensation)
         if not 0.0 < correction_gain <= 1.0:
             raise InvalidInput(f"correction_gain must be in (0, 1], got {correction_gain}")
         require_finite(
@@ -508,6 +513,11 @@ class HybridPolicy(Policy):
 
     # ------------------------------------------------------------------ policy
     def __call__(self, obs: Observation) -> Command:
+        command = self._command(obs)
+        command.friction_compensation = self.friction_compensation
+        return command
+
+    def _command(self, obs: Observation) -> Command:
         g = self.geometry
         height = obs.position[2] - g.surface_z
         if self.phase is HybridPhase.RISE:

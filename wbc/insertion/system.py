@@ -198,7 +198,7 @@ class InsertionSystem:
         stiffness_rate=(5e4, 5e4, 5e4, 2.5e3, 2.5e3, 2.5e3),
         integral_limit=(0.5, 0.5, 0.5, 0.2, 0.2, 0.2),
         posture_kp: float = 25.0,
-        observer_gain: float = 50.0,
+        observer_gain: float = 500.0,
         friction_limit_nm=None,
         seed: int = 0,
     ):
@@ -479,19 +479,20 @@ class InsertionSystem:
             self.observer.reset(state.q, state.v)
             self._observing = True
         else:
-            jac = pin.computeFrameJacobian(
-                self.scene.robot.model,
-                self._pdata,
-                state.q,
-                self._tip_frame,
-                pin.ReferenceFrame.LOCAL_WORLD_ALIGNED,
-            )
-            # the wrench of the environment on the peg, about the tip: minus the measured one
-            contact = -(jac.T @ np.r_[self.force_measured, self.moment_measured])
             r = self.observer.update(
-                state.q, state.v, self.last_tau + contact, self.control_period_s
+                state.q, state.v, self.last_tau + self._contact_torque, self.control_period_s
             )
             self.friction_estimate = np.clip(r, -self.friction_limit_nm, self.friction_limit_nm)
+        # the wrench of the environment on the peg, about the tip (minus the measured one):
+        # MuJoCo's sensor reads the contact of the state now, which acts over the next step
+        jac = pin.computeFrameJacobian(
+            self.scene.robot.model,
+            self._pdata,
+            state.q,
+            self._tip_frame,
+            pin.ReferenceFrame.LOCAL_WORLD_ALIGNED,
+        )
+        self._contact_torque = -(jac.T @ np.r_[self.force_measured, self.moment_measured])
         limit = self.scene.robot.effort_limit
         return np.clip(tau_qp - self.friction_estimate, -limit, limit)
 
