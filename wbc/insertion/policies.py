@@ -223,8 +223,9 @@ class HybridPolicy(Policy):
     * TRANSFER: a straight line to the point above the hole at the transfer height (the start
       height, at least the clearance height), at ``transfer_speed_m_s`` braking at
       ``transfer_decel_m_s2``, aimed ``transfer_lead_m`` past the hole along the way of
-      travel (the friction lag: the peg stops short of a target it approaches); that lead is
-      the first lateral set-point offset of DESCEND.
+      travel (that lead is the first lateral set-point offset of DESCEND). Default 0: with the
+      joint-friction compensation on the peg no longer stops short (it was 12 mm against the
+      friction lag; with the compensation 12 mm overshoots onto the rim).
     * DESCEND: down the hole axis with impedance on every axis, no stop above the entrance.
       The target comes down at ``descend_speed_m_s`` and brakes at ``descend_decel_m_s2`` to
       ``contact_speed_m_s`` at ``slow_height_m``; below that it leads the tip by at most
@@ -255,8 +256,14 @@ class HybridPolicy(Policy):
         max_lead_m: largest lead [m] of the z target below the measured tip near the surface.
         descend_gain [-], predict_s [s], correction_speed_m_s [m/s], descend_rotation_gain
             [-]: the DESCEND correction; gate_predict_s [s], tilt_fraction [-] (tilt within
-            ``tilt_fraction`` gap / peg half side [rad]): the gate.
-        z_friction_offset_m: extra height [m] of the RISE target (the tip stops below it).
+            ``tilt_fraction`` gap / peg half side [rad]): the gate. ``descend_gain`` 0.2
+            with the compensation (0.6 wound the offset up during the hover and swung the
+            peg onto the rim; 0 left the transfer lag uncorrected: 1 mm above seed 0, 10
+            episodes: 10 / 4 / 3 direct entries at 0.2 / 0.6 / 0).
+        z_friction_offset_m: extra height [m] of the RISE target (the tip stopped below it
+            by friction). Kept at 3 mm with the compensation: 0 gave the same 10-episode
+            numbers (seed 0, 1 mm / 0.5 mm below) but the test's below start landed on the
+            rim at 27 N instead of entering.
         rise_overshoot_m: the RISE target is this much [m] above the rise path (a 20 mm
             stretch pulls the peg up at about twice the force: 1 mm below, seed 0, 10
             episodes: RISE 0.49 -> 0.25 s, median 2.71 -> 2.36 s).
@@ -287,7 +294,10 @@ class HybridPolicy(Policy):
             search + insert: 17/20 (seed 0).
         friction_compensation: every command asks the system for the momentum observer's
             joint-friction feed-forward (:class:`~wbc.insertion.system.Command`); on by
-            default (the fixed-gain and variable-stiffness policies leave it off).
+            default (the fixed-gain and variable-stiffness policies leave it off). Seed 0,
+            10 episodes, with transfer lead 0 and ``descend_gain`` 0.2: 1 mm above median
+            1.80 -> 1.44 s, F10 max 22 -> 12 N; the old tuning (lead 12 mm, gain 0.6) with
+            the compensation overshot onto the rim (F10 ≤ 20 N 90 -> 60 %).
         max_hold_s: the gate's longest hover [s]; nearly all releases at 1 mm time out
             (tilt 1-4°) and still enter, so 0.25 (0.4 before; 1 mm above, 20 episodes seed 1:
             median 2.00 -> 1.80 s, F10 ≤ 20 N 85 -> 80 %; 1 mm below, 10 episodes seed 0:

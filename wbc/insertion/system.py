@@ -173,7 +173,10 @@ class InsertionSystem:
             [N/(m·s) ×3, N·m/(rad·s) ×3] (default: 0 → max in 20 ms).
         integral_limit: bound of the impedance integral ``e_I`` (6,) [m·s ×3, rad·s ×3].
         posture_kp: posture task gain [1/s²] (level 2).
-        observer_gain: bandwidth [1/s] of the friction observer (``Command.friction_compensation``).
+        observer_gain: bandwidth [1/s] of the friction observer (``Command.friction_compensation``;
+            500: at 50 the ~20 ms lag at each friction reversal drifted the peg 0.5-1 mm
+            sideways above the hole; 500 passes more of the 1 N force noise: pressing 10 N,
+            within 1.8 N·m of the low-passed friction, 0.33 N·m at 50).
         friction_limit_nm: (7,) or scalar clip [N·m] of the friction feed-forward (default:
             the plant's dry friction + its damping at 1 rad/s, from ``scene.params``; zero
             without plant friction).
