@@ -69,8 +69,8 @@ def test_stiffness_change_keeps_the_torque_continuous(system):
 
 
 def test_hybrid_inserts_at_1mm_from_a_straight_start(system, geometry):
-    """Measured: in 1.40 s without touching the rim (10 ms-averaged peak 7.7 N): the lateral
-    set point is corrected all the way down, so the peg enters the 1 mm clearance directly."""
+    """Measured: in 1.04 s without touching the rim (10 ms-averaged peak 8.4 N; 1.40 s and
+    7.7 N without the friction compensation): the peg enters the 1 mm clearance directly."""
     start = sample_start("straight", geometry, np.random.default_rng(0))
     system.seed_noise(0)
     policy = make_policy("hybrid", geometry)
@@ -83,9 +83,9 @@ def test_hybrid_inserts_at_1mm_from_a_straight_start(system, geometry):
 
 
 def test_hybrid_inserts_at_1mm_from_below_the_surface(system, geometry):
-    """Below the base's surface beside it: rise first, then across, then down (measured:
-    success in 1.78 s after a short rim search, 10 ms-averaged peak 11.2 N; before the RISE
-    target overshoot 4.0 s and ~21 N)."""
+    """Below the base's surface beside it: rise first, then across, then down (measured with
+    the friction compensation: 1.66 s straight into the hole, 10 ms-averaged peak 11.0 N;
+    without it 1.78 s after a short rim search, 11.2 N)."""
     rng = np.random.default_rng([0, 10, SCENARIOS.index("below")])  # the table's first start
     start = sample_start("below", geometry, rng)
     assert start[0][2] < geometry.surface_z
