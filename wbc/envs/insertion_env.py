@@ -179,6 +179,7 @@ class PandaInsertionEnv(gym.Env):
                 nominal.force_axes,
                 nominal.force_target,
                 nominal.force_damping,
+                nominal.friction_compensation,  # a zero residual is the nominal policy
             )
         target = pin.SE3(rotation_offset @ obs.rotation, obs.position + offset)
         stiffness = np.r_[0.5 * (a[6:] + 1.0) * STIFFNESS_MAX[:3], np.full(3, _ROTATION_STIFFNESS)]
