@@ -31,6 +31,12 @@ it along the table to the arena centre ("centre" primitive); a regrasp turned wh
 lies takes a face-up intermediate whose turn-aware grasp is reachable and has no finger on a
 face turning down.
 
+The cuboid at levels 1-3 (two fingers on its long faces): the placement is checked for reach
+where it lies and, with the contacts moved with it, at the goal (no finger on a face turned
+away from it); if no pair of fingers reaches both, it is first carried to an intermediate
+point on the table (within 8 cm of the centre, least detour first) that a pair reaches from
+here, 2 cm past it too, and from which a pair reaches the goal; put down there, grasped again.
+
 Timeouts of every state, a dropped object (the fingertip sensors lose the object for
 ``drop_time_s``) or a lost grasp go back to Reset, which re-plans from the object's pose.
 """
