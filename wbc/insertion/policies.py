@@ -260,6 +260,9 @@ class HybridPolicy(Policy):
             with the compensation (0.6 wound the offset up during the hover and swung the
             peg onto the rim; 0 left the transfer lag uncorrected: 1 mm above seed 0, 10
             episodes: 10 / 4 / 3 direct entries at 0.2 / 0.6 / 0).
+            ``straight_descend_gain`` [-]: the same when the episode starts in DESCEND
+            (above the hole, no transfer): 0.6 (1 mm straight, seed 5, 10 episodes: 9 / 1
+            direct entries at 0.6 / 0.2, median 1.55 / 2.0 s).
         z_friction_offset_m: extra height [m] of the RISE target (the tip stopped below it
             by friction). Kept at 3 mm with the compensation: 0 gave the same 10-episode
             numbers (seed 0, 1 mm / 0.5 mm below) but the test's below start landed on the
@@ -328,6 +331,7 @@ class HybridPolicy(Policy):
         z_friction_offset_m: float = 0.003,
         max_lead_m: float = 0.012,
         descend_gain: float = 0.2,
+        straight_descend_gain: float = 0.6,
         predict_s: float = 0.1,
         gate_predict_s: float = 0.03,
         align_fraction: float = 0.8,
@@ -385,6 +389,7 @@ class HybridPolicy(Policy):
                 "predict_s": predict_s,
                 "gate_predict_s": gate_predict_s,
                 "descend_gain": descend_gain,
+                "straight_descend_gain": straight_descend_gain,
                 "descend_rotation_gain": descend_rotation_gain,
                 "rise_overshoot_m": rise_overshoot_m,
             },
@@ -412,6 +417,8 @@ class HybridPolicy(Policy):
         self.soft_lead_m = float(soft_lead_m)
         self.z_friction_offset_m = float(z_friction_offset_m)
         self.descend_gain = float(descend_gain)
+        self.straight_descend_gain = float(straight_descend_gain)
+        self._gain_now = self.descend_gain
         self.descend_rotation_gain = float(descend_rotation_gain)
         self.predict_s = float(predict_s)
         self.gate_predict_s = float(gate_predict_s)
@@ -497,6 +504,10 @@ class HybridPolicy(Policy):
             self._set_phase(HybridPhase.RISE, obs)
         else:
             self._set_phase(HybridPhase.TRANSFER, obs)
+        # a start straight above the hole (no transfer lag): the stronger correction
+        self._gain_now = (
+            self.straight_descend_gain if self.phase is HybridPhase.DESCEND else self.descend_gain
+        )
 
     def _correct(self, obs: Observation, gain: float | None = None) -> None:
         """Set-point correction toward the hole axis and the goal orientation."""
@@ -621,7 +632,7 @@ class HybridPolicy(Policy):
             return  # still on its way (after a transfer): no wind-up on a transient
         predicted = obs.position[:2] + self.predict_s * obs.velocity[:2]
         self.offset_xy = np.clip(
-            self.offset_xy + self.descend_gain * (g.hole_position[:2] - predicted),
+            self.offset_xy + self._gain_now * (g.hole_position[:2] - predicted),
             -self.max_offset_m,
             self.max_offset_m,
         )
