@@ -387,3 +387,22 @@ def test_friction_limit_is_validated():
         InsertionSystem(1.0, friction_limit_nm=-1.0)
     with pytest.raises(InvalidInput, match="gain must be finite and > 0"):
         InsertionSystem(1.0, observer_gain=0.0)
+
+
+def test_default_friction_limit_is_nominal_not_the_plants():
+    """The feed-forward clip is a fixed nominal bound: a plant with 3x the friction gets the
+    same clip (the controller does not read ``scene.params``); an explicit clip is kept."""
+    from wbc.insertion.system import NOMINAL_FRICTION_LIMIT_NM
+    from wbc.models.panda import JOINT_NAMES, build_panda
+
+    scene = build_panda(
+        peg_size_mm=29.0,
+        plant_friction=True,
+        frictionloss_nm=dict.fromkeys(JOINT_NAMES, 4.5),
+    )
+    np.testing.assert_array_equal(
+        InsertionSystem(scene=scene).friction_limit_nm, NOMINAL_FRICTION_LIMIT_NM
+    )
+    np.testing.assert_array_equal(
+        InsertionSystem(1.0, friction_limit_nm=1.5).friction_limit_nm, 1.5
+    )

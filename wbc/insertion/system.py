@@ -68,6 +68,7 @@ __all__ = [
     "STIFFNESS_MAX",
     "INTEGRAL_GAIN_MAX",
     "GRAVITY_M_S2",
+    "NOMINAL_FRICTION_LIMIT_NM",
 ]
 
 #: clearances [mm] of the experiments and the peg side [mm] for each in the 30 mm hole
@@ -77,6 +78,13 @@ PEG_SIZE_FOR_CLEARANCE_MM = {5.0: 25.0, 1.0: 29.0, 0.5: 29.5}
 STIFFNESS_MAX = PANDA_INSERTION_LIMITS.kp_max.copy()
 INTEGRAL_GAIN_MAX = PANDA_INSERTION_LIMITS.ki_max.copy()
 GRAVITY_M_S2 = 9.81
+#: default clip [N·m] of the friction feed-forward, joints 1-7: a fixed nominal bound of the
+#: order of a Panda's identified joint friction (static friction ~0.3-1.3 N·m per joint,
+#: Gaz et al., RA-L 2019), 2 N·m on the large joints 1-4 and 0.5 N·m on the wrist joints 5-7;
+#: not read from the plant (1 mm above / below, seed 0, 10 episodes each: the same outcomes
+#: as the plant's own dry friction + damping at 1 rad/s, median 1.46 / 1.70 s against
+#: 1.44 / 1.66 s, F10 max 12 / 12 N against 12 / 27 N; 1.0 N·m on 5-7 gave F10 max 27 N above)
+NOMINAL_FRICTION_LIMIT_NM = np.array([2.0, 2.0, 2.0, 2.0, 0.5, 0.5, 0.5])
 _MOMENT_STREAM = 104729  # appended to the seed: the moment noise's own generator
 #: default damping of the force-controlled axes [N·s/m]: ~10 mm/s free-space approach at 5 N
 FORCE_DAMPING = 400.0
@@ -178,8 +186,8 @@ class InsertionSystem:
             sideways above the hole; 500 passes more of the 1 N force noise: pressing 10 N,
             within 1.8 N·m of the low-passed friction, 0.33 N·m at 50).
         friction_limit_nm: (7,) or scalar clip [N·m] of the friction feed-forward (default:
-            the plant's dry friction + its damping at 1 rad/s, from ``scene.params``; zero
-            without plant friction).
+            :data:`NOMINAL_FRICTION_LIMIT_NM`, a fixed nominal bound; the controller does not
+            read the plant's friction).
         seed: seed of the force noise.
 
     Raises:
@@ -253,10 +261,7 @@ class InsertionSystem:
         self.seed_noise(seed)
         nv = scene.robot.model.nv
         if friction_limit_nm is None:
-            names = scene.robot.joint_names
-            dry = scene.params.get("plant_frictionloss_nm") or {}
-            viscous = scene.params.get("plant_damping_nms") or {}
-            friction_limit_nm = [dry.get(n, 0.0) + 1.0 * viscous.get(n, 0.0) for n in names]
+            friction_limit_nm = NOMINAL_FRICTION_LIMIT_NM
         limit = np.broadcast_to(np.asarray(friction_limit_nm, dtype=float), (nv,)).copy()
         if not np.all(np.isfinite(limit) & (limit >= 0)):
             raise InvalidInput(f"friction_limit_nm must be finite and >= 0 [N·m], got {limit}")
