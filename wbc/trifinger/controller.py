@@ -133,8 +133,13 @@ class Gains:
         object error integral may grow 10 times larger (0.1 m·s). The position gains are
         accelerations, so the same error pushes the light cuboid with a sixth of the force:
         set down on the table at the goal it stayed 19 mm off (L1 goal 1), the integral
-        capped at 0.01 N of push, less than the table's friction."""
-        return cls(object_integral_limit_ms=0.1)
+        capped at 0.01 N of push, less than the table's friction. The squeeze is 0.8 N (was
+        1.5 N; its weight needs 0.1 N per finger at μ 0.75): held at a high goal near the
+        arena edge (L3 goal 8, at y 0.126 m, z 0.097 m), the finger reaching out needs 0.89 of
+        its first joint's torque limit to hold it statically with 1.5 N (its own weight takes
+        0.24 of the 0.396 N·m; no two-finger placement at that yaw needed less than 0.83), the
+        torques saturated on the way and the object dropped; 0.8 N: 0.727 -> 0.0058."""
+        return cls(object_integral_limit_ms=0.1, squeeze_force_N=0.8)
 
     def replace(self, **changes: float) -> Gains:
         """A copy with some values changed (unknown names raise, listing the valid ones)."""

@@ -102,6 +102,7 @@ _VIA_STEP_M = 0.02  # cuboid: ... on a grid of this spacing [m]
 _VIA_TRIES = 25  # cuboid: at most this many intermediate points checked (least detour first)
 _VIA_MARGIN_M = 0.02  # cuboid: the contacts reachable this much beyond the move's end too [m]
 _FACING_COS = 0.0  # cuboid: a face turned further from a finger is out of its reach [-]
+_FALLBACK_TICKS = 10  # cuboid: this many fallback ticks in a row while held: back to Reset
 _VIA_DONE_M = 0.02  # cuboid: the object this close to the last intermediate: no second carry [m]
 
 
@@ -600,6 +601,12 @@ class TriFingerSystem:
         self._in_into = True
 
     def _update_into(self, _ctx=None) -> None:
+        if self.cuboid_reach and self.result is not None and self.result.fallback:
+            # the cuboid: no QP solution (a finger riding over an edge): back to Reset at
+            # once (the Into timeout let the fallback torques push on for ~1 s)
+            self.events.append(f"{self.t:.3f} s: QP fallback in Into")
+            self.fsm.fail("QP fallback in Into")
+            return
         f = list(self.plan.fingers)
         dt = self.t - self._into_last_t
         self._into_last_t = self.t
@@ -680,6 +687,7 @@ class TriFingerSystem:
         )
         self._last_touch_t = self.t
         self._held_since = None
+        self._fallback_run = 0
 
     def _update_goal(self, _ctx=None) -> None:
         est = self.estimator.estimate
@@ -699,6 +707,14 @@ class TriFingerSystem:
         if self.t - self._last_touch_t > self.drop_time_s:
             self.events.append(f"{self.t:.3f} s: object dropped")
             self.fsm.fail("object dropped (fingertip sensors lost the object)")
+        elif self.cuboid_reach and self.result is not None:
+            # the cuboid: a QP with no solution (a finger riding over the top edge) ran the
+            # fallback torques for over a second before the drop was detected: back to Reset
+            # after _FALLBACK_TICKS ticks of it in a row
+            self._fallback_run = self._fallback_run + 1 if self.result.fallback else 0
+            if self._fallback_run >= _FALLBACK_TICKS:
+                self.events.append(f"{self.t:.3f} s: QP fallback in {self.state}")
+                self.fsm.fail("no QP solution while holding the object")
 
     def _primitive_done(self, _ctx=None) -> bool:
         # a placed primitive (flip or yaw step) ends as soon as the object is within
