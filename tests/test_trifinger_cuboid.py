@@ -190,3 +190,32 @@ def test_reach_at_goal_needs_reach_and_a_goal():
         plan_grasp(
             CUBOID_HALF_M, np.array([0.0, 0.0, 0.01]), np.eye(3), reach_at_goal=lambda i, p: p
         )
+
+
+def test_cuboid_qp_fallback_while_held_goes_back_to_reset():
+    """No QP solution while the cuboid is held (forced here from the first Goal tick on):
+    after _FALLBACK_TICKS such ticks in a row the machine is back in Reset (it ran on the
+    fallback torques for over a second before, until the drop was seen)."""
+    import dataclasses
+
+    from wbc.trifinger import fsm as fsm_module
+    from wbc.trifinger.benchmark import goal_set
+    from wbc.trifinger.episode import EpisodeConfig, make_scene, run_episode
+
+    half = 0.5 * np.array(make_scene("cuboid").params["cuboid_size_m"])
+    task = goal_set(1, 1, half_sizes_m=half)[0]
+    forced: dict = {}
+
+    def break_qp(t, plant, system):
+        if system.state == "goal" and "t" not in forced:
+            forced["t"] = t
+            solve = system.ctrl.solve
+            system.ctrl.solve = lambda *a: dataclasses.replace(solve(*a), fallback=True)
+
+    config = EpisodeConfig(object="cuboid", seconds=3.0, stop_when_held=False)
+    result = run_episode(task, config, on_tick=break_qp)
+    assert "t" in forced, "the episode never reached Goal"
+    back = [h for h in result.history if h.src == "goal" and h.dst == "reset"]
+    assert back, result.history
+    assert back[0].reason == "fail: no QP solution while holding the object"
+    assert back[0].t - forced["t"] <= (fsm_module._FALLBACK_TICKS + 2) * 1e-3
