@@ -38,7 +38,9 @@ point on the table (within 8 cm of the centre, least detour first) that a pair r
 here, 2 cm past it too, and from which a pair reaches the goal; put down there, grasped again.
 
 Timeouts of every state, a dropped object (the fingertip sensors lose the object for
-``drop_time_s``) or a lost grasp go back to Reset, which re-plans from the object's pose.
+``drop_time_s``) or a lost grasp go back to Reset, which re-plans from the object's pose; so
+does, for the cuboid, a QP with no solution (any tick in Into, _FALLBACK_TICKS in a row while
+it is held).
 """
 
 from __future__ import annotations
