@@ -250,12 +250,18 @@ class HybridPolicy(Policy):
         transfer_speed_m_s: target speed of RISE and TRANSFER [m/s]; transfer_decel_m_s2
             [m/s²]; transfer_lead_m [m]: see TRANSFER.
         descend_speed_m_s, contact_speed_m_s: target descent speed far from / near the surface
-            [m/s]; descend_decel_m_s2 [m/s²]; slow_height_m [m]: see DESCEND.
+            [m/s]; descend_decel_m_s2 [m/s²]; slow_height_m [m]: see DESCEND. Measured (1 mm
+            straight, seed 0, 10 episodes; default median 1.56 s, F10 max 12 N): the time
+            is the gate's hover at 2.5 mm while the lateral transient of the descent (±2 mm)
+            settles, not the z speed; ``slow_height_m`` 6 mm: 1.35 s but F10 max 63 N (the
+            tip reaches the rim at speed), with ``max_lead_m`` 5 mm and ``contact_speed_m_s``
+            20 mm/s: 1.46 s, 28 N; ``descend_speed_m_s`` 0.15, ``insert_damping`` 50: the same.
         hold_height_m, hover_lead_m [m], max_hold_s [s], align_fraction [-], soft_speed_m_s
             [m/s], soft_lead_m [m]: the gate above the entrance (DESCEND).
         max_lead_m: largest lead [m] of the z target below the measured tip near the surface.
         descend_gain [-], predict_s [s], correction_speed_m_s [m/s], descend_rotation_gain
-            [-]: the DESCEND correction; gate_predict_s [s], tilt_fraction [-] (tilt within
+            [-]: the DESCEND correction; gate_predict_s [s] (0.12: 1 mm below, seed 5, the
+            rim landings 1 -> 2 of 10), tilt_fraction [-] (tilt within
             ``tilt_fraction`` gap / peg half side [rad]): the gate. ``descend_gain`` 0.2
             with the compensation (0.6 wound the offset up during the hover and swung the
             peg onto the rim; 0 left the transfer lag uncorrected: 1 mm above seed 0, 10
@@ -301,6 +307,9 @@ class HybridPolicy(Policy):
             10 episodes, with transfer lead 0 and ``descend_gain`` 0.2: 1 mm above median
             1.80 -> 1.44 s, F10 max 22 -> 12 N; the old tuning (lead 12 mm, gain 0.6) with
             the compensation overshot onto the rim (F10 ≤ 20 N 90 -> 60 %).
+        align_fraction: the gate's lateral tolerance, fraction of the per-side clearance
+            (0.5 as 0.8 at 1 mm below, seed 5, 10 episodes: one rim landing at 29 N, released
+            aligned but still moving sideways ~4 mm/s).
         max_hold_s: the gate's longest hover [s]; nearly all releases at 1 mm time out
             (tilt 1-4°) and still enter, so 0.25 (0.4 before; 1 mm above, 20 episodes seed 1:
             median 2.00 -> 1.80 s, F10 ≤ 20 N 85 -> 80 %; 1 mm below, 10 episodes seed 0:
