@@ -406,3 +406,20 @@ def test_default_friction_limit_is_nominal_not_the_plants():
     np.testing.assert_array_equal(
         InsertionSystem(1.0, friction_limit_nm=1.5).friction_limit_nm, 1.5
     )
+
+
+def test_tick_returns_the_applied_torque_with_friction_compensation(system):
+    """With the friction feed-forward on, ``tick()`` returns what the plant got: the QP torque
+    minus the clipped friction estimate (not the bare QP torque)."""
+    system.reset()
+    home = home_pose(system)
+    target = pin.SE3(HAND_DOWN_ROTATION, home.translation + np.array([0.03, 0.0, 0.0]))
+    system.apply_command(
+        Command(target, np.r_[np.full(3, 1000.0), np.full(3, 50.0)], friction_compensation=True)
+    )
+    for _ in range(100):  # moving: the observer's estimate of the joint friction is non-zero
+        tau = system.tick()
+    qp_tau = system.controller.last_result.tau
+    assert np.max(np.abs(system.friction_estimate)) > 0.1
+    np.testing.assert_allclose(tau, qp_tau - system.friction_estimate, atol=1e-12)
+    np.testing.assert_allclose(tau, system.last_tau, atol=0)

@@ -448,7 +448,8 @@ class InsertionSystem:
         return self.observe()
 
     def tick(self) -> np.ndarray:
-        """One 1 kHz control tick; returns the applied torque (7,) [N·m]."""
+        """One 1 kHz control tick; returns the applied torque (7,) [N·m] (the QP torque plus the
+        friction feed-forward when the command asks for it)."""
         state = self.plant.read()
         # target: straight line / geodesic from the previous target to the commanded one
         if self._tick_in_command < self.interpolation_ticks:
@@ -479,7 +480,7 @@ class InsertionSystem:
         self._window_index = (self._window_index + 1) % self._force_window.shape[0]
         average = np.linalg.norm(self._force_window.mean(axis=0))
         self.peak_force_filtered_n = max(self.peak_force_filtered_n, float(average))
-        return result.tau
+        return tau
 
     def _compensate(self, state, tau_qp: np.ndarray) -> np.ndarray:
         """The QP torque plus the friction feed-forward, within the effort limits."""
