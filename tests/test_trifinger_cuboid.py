@@ -219,3 +219,14 @@ def test_cuboid_qp_fallback_while_held_goes_back_to_reset():
     assert back, result.history
     assert back[0].reason == "fail: no QP solution while holding the object"
     assert back[0].t - forced["t"] <= (fsm_module._FALLBACK_TICKS + 2) * 1e-3
+
+
+def test_is_elongated_tells_the_cuboid_from_the_cube():
+    """One test picks the two-finger grasp, the cuboid gains and daqp: the cuboid (8 x 2 x 2 cm,
+    in any axis order) is elongated, the cube and a flat box are not."""
+    from wbc.trifinger.grasp import is_elongated
+
+    assert is_elongated(CUBOID_HALF_M)
+    assert is_elongated(np.roll(CUBOID_HALF_M, 1))
+    assert not is_elongated(np.full(3, 0.0325))
+    assert not is_elongated([0.04, 0.04, 0.01])  # flat: the two longest halves are equal

@@ -43,6 +43,7 @@ from wbc.pid import PID, ClippedIntegral
 from wbc.result import SolveResult
 from wbc.tasks import ContactForceTask, FrameTask, ObjectWrenchTask, SqueezeForceTask
 from wbc.tasks.base import Task
+from wbc.trifinger.grasp import is_elongated
 
 __all__ = [
     "GraspMode",
@@ -282,7 +283,7 @@ class TriFingerController:
         self.frames = [scene.frames[f"fingertip{i}"] for i in range(3)]
         half = self.object_half_sizes
         if solver is None:
-            solver = "daqp" if half.max() > 1.5 * np.sort(half)[1] else "proxsuite"
+            solver = "daqp" if is_elongated(half) else "proxsuite"
         backup = "daqp" if solver == "proxsuite" else "proxqp"
         # torque limits: model effort limits
         self.wbc = WholeBodyController(self.robot, dt=dt, solver=solver, backup_solver=backup)

@@ -55,7 +55,7 @@ from wbc.models.trifinger import HOME_CONFIGURATION
 from .benchmark import Pose
 from .controller import Gains, GraspMode, TriFingerController
 from .estimator import ObjectEstimator
-from .grasp import GraspPlan, finger_directions, plan_grasp
+from .grasp import GraspPlan, finger_directions, is_elongated, plan_grasp
 from .primitives import (
     MinJerk,
     PoseReference,
@@ -163,7 +163,7 @@ class TriFingerSystem:
         self.goal = goal
         self.goal_rotation = _quat_to_rotation(goal.quaternion)
         half = 0.5 * np.array(scene.params[f"{scene.objects['object']}_size_m"])
-        elongated = bool(half.max() > 1.5 * np.sort(half)[1])
+        elongated = is_elongated(half)
         if gains is None and self.level == 4:
             gains = Gains.level4()
         elif gains is None and elongated:

@@ -32,7 +32,16 @@ __all__ = [
     "FINGER_AZIMUTHS_RAD",
     "face_normals_local",
     "finger_directions",
+    "is_elongated",
 ]
+
+
+def is_elongated(half_sizes) -> bool:
+    """An elongated object (the cuboid): its longest half size [m] is over 1.5 times the
+    middle one. It is grasped with two fingers on its long faces, the third resting."""
+    half = np.sort(np.asarray(half_sizes, dtype=float))
+    return bool(half[2] > 1.5 * half[1])
+
 
 #: azimuth of each finger's knee (lower-link joint) at the home posture: its side of the arena [rad]
 FINGER_AZIMUTHS_RAD = np.radians([69.2, -50.8, -170.8])
@@ -216,7 +225,7 @@ def plan_grasp(
     half = np.asarray(half_sizes, dtype=float)
     if half.shape != (3,) or not np.all(half > 0):
         raise InvalidInput(f"half_sizes must be 3 positive lengths [m], got {half_sizes!r}")
-    elongated = bool(half.max() > 1.5 * np.sort(half)[1])
+    elongated = is_elongated(half)
     if n_fingers is None:
         n_fingers = 2 if elongated else 3
     if n_fingers not in (2, 3):
