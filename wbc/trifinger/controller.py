@@ -322,6 +322,9 @@ class TriFingerController:
         )
         self.sp_integral = ClippedIntegral(3, g.sp_integral_limit_ms)
         self.rotation_integral = ClippedIntegral(3, g.rotation_integral_limit_rads)
+        #: two fingers: drop the orientation command about the line through the contacts
+        #: (the cuboid at level 4, hanging from that line; default off)
+        self.hinge_free = False
         #: the last commanded object wrench [N; N·m] (world, about the object centre)
         self.wrench_command = np.zeros(6)
         self._set_tip_gains(g.tip_kp, g.tip_kd)
@@ -448,6 +451,13 @@ class TriFingerController:
         r = tips_world - estimate.position
         if self.mode is GraspMode.QP:
             wrench, acc, alpha = self.object_wrench(t, estimate, reference)
+            if self.hinge_free and len(self.fingers) == 2:
+                # two point contacts: no moment about the line through them (the object
+                # hangs from it); that part of the orientation command is dropped
+                d = tips_world[1] - tips_world[0]
+                d = d / max(float(np.linalg.norm(d)), 1e-9)
+                alpha = alpha - (alpha @ d) * d
+                wrench[3:] -= (wrench[3:] @ d) * d
             self.wrench_command = wrench
             self.wrench_task.set_object_center(estimate.position)
             self.wrench_task.set_target(wrench)

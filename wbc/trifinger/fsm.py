@@ -55,7 +55,14 @@ from wbc.models.trifinger import HOME_CONFIGURATION
 from .benchmark import Pose
 from .controller import Gains, GraspMode, TriFingerController
 from .estimator import ObjectEstimator
-from .grasp import GraspPlan, finger_directions, is_elongated, plan_grasp
+from .grasp import (
+    GraspPlan,
+    finger_directions,
+    hinge_offset,
+    is_elongated,
+    plan_grasp,
+    plan_hinge_grasp,
+)
 from .primitives import (
     MinJerk,
     PoseReference,
@@ -106,6 +113,10 @@ _VIA_MARGIN_M = 0.02  # cuboid: the contacts reachable this much beyond the move
 _FACING_COS = 0.0  # cuboid: a face turned further from a finger is out of its reach [-]
 _FALLBACK_TICKS = 10  # cuboid: this many fallback ticks in a row while held: back to Reset
 _VIA_DONE_M = 0.02  # cuboid: the object this close to the last intermediate: no second carry [m]
+_HINGE_FACE_SIN = 0.3  # cuboid L4 hinge: its faces this close to vertical where it lies [-]
+_HINGE_TILT_SIN = 0.8  # cuboid L4 hinge: the line through it this close to level at the goal [-]
+_HINGE_MIN_SHARE = 0.3  # cuboid L4 hinge: the goal's up direction this far off the line [-]
+_HINGE_TABLE_M = 0.004  # cuboid L4 hinge: the tip spheres clear the table by this [m]
 
 
 def level_rotation(rotation: np.ndarray) -> np.ndarray:
@@ -164,11 +175,15 @@ class TriFingerSystem:
         self.goal_rotation = _quat_to_rotation(goal.quaternion)
         half = 0.5 * np.array(scene.params[f"{scene.objects['object']}_size_m"])
         elongated = is_elongated(half)
-        if gains is None and self.level == 4:
+        #: the cuboid at level 4: two fingers hang it from a hinge that leaves it in the goal
+        #: orientation (:meth:`_cuboid_hinge`), else carry it there at the best yaw
+        self.cuboid_l4 = elongated and self.level == 4
+        if gains is None and self.level == 4 and not elongated:
             gains = Gains.level4()
         elif gains is None and elongated:
             gains = Gains.cuboid()
         self.ctrl = TriFingerController(scene, mode, gains, dt=dt)
+        self.ctrl.hinge_free = self.cuboid_l4
         self.gains = self.ctrl.gains
         self.estimator = ObjectEstimator(filter_gain)
         self.drop_time_s = float(drop_time_s)
@@ -177,7 +192,7 @@ class TriFingerSystem:
         self.turn_aware_grasp = True
         #: level 4 regrasp: turns larger than _CENTRAL_TURN_MIN_RAD are made at turn_point_m
         #: (the object is carried there, turned in place, then carried to the goal)
-        self.central_turn = True
+        self.central_turn = not elongated
         self.turn_point_m = (0.0, 0.0, _TURN_HEIGHT_M)
         self._into_failures = 0
         self._in_into = False
@@ -197,6 +212,7 @@ class TriFingerSystem:
         #: both, it is carried to a reachable intermediate point first (:meth:`_cuboid_via`)
         self.cuboid_reach = elongated and self.level != 4
         self._last_via: np.ndarray | None = None
+        self._hinge_plan: GraspPlan | None = None
         self.tip_velocities = np.zeros((3, 3))
         self.touch = np.zeros(3)
         self.t = 0.0
@@ -264,6 +280,21 @@ class TriFingerSystem:
 
     def _make_primitives(self) -> None:
         est = self.estimator.estimate
+        self._hinge_plan = None
+        if self.cuboid_l4:
+            self._hinge_plan = self._cuboid_hinge()
+            if self._hinge_plan is not None:
+                self.primitives = [
+                    Primitive("goal", self.goal.position, self.goal_rotation, None, False)
+                ]
+                return
+            rotation = self._best_yaw(est.rotation)
+            self.primitives = [Primitive("goal", self.goal.position, rotation, None, False)]
+            via = self._cuboid_via()
+            if via is not None:
+                self.primitives.insert(0, Primitive("carry", via, est.rotation, None, True))
+                self._last_via = via
+            return
         if self.level == 4 and self.rotation_strategy == "decompose":
             half = self.ctrl.object_half_sizes
             self.primitives = decompose_rotation(
@@ -313,6 +344,55 @@ class TriFingerSystem:
                 # a point from which one does, put it down there, grasp it again
                 self.primitives.insert(0, Primitive("carry", via, est.rotation, None, True))
                 self._last_via = via
+
+    def _best_yaw(self, rotation: np.ndarray) -> np.ndarray:
+        """``rotation`` turned about the vertical to be nearest to the goal orientation (the
+        yaw at most 90 deg: the two-finger grasp turns no further)."""
+        yaws = np.radians(np.arange(-90.0, 90.1, 2.0))
+        z = np.array([0.0, 0.0, 1.0])
+        turned = np.stack([pin.exp3(z * a) @ rotation for a in yaws])
+        return turned[int(np.argmin(rotation_angles(self.goal_rotation, turned)))]
+
+    def _cuboid_hinge(self) -> GraspPlan | None:
+        """The cuboid at level 4: the two-finger hinge (:func:`hinge_offset`) from which it
+        hangs in the goal orientation, on a pair of faces vertical where it lies, the line
+        through it within asin(_HINGE_TILT_SIN) of level at the goal, the contacts high
+        enough for the tips to clear the table, both fingers reaching them here and at the
+        goal; of those, the one that swings it least when lifted. None if there is none."""
+        est = self.estimator.estimate
+        half, r = self.ctrl.object_half_sizes, self.ctrl.tip_radius
+        up_goal = self.goal_rotation.T @ np.array([0.0, 0.0, 1.0])
+        reach = self._reach_now
+        best, best_swing = None, np.inf
+        for axis in range(3):
+            if abs(est.rotation[2, axis]) > _HINGE_FACE_SIN:
+                continue  # top / bottom faces where it lies
+            if abs(self.goal_rotation[2, axis]) > _HINGE_TILT_SIN:
+                continue  # the line near vertical at the goal: one finger under the other
+            offset, share = hinge_offset(half, axis, up_goal)
+            if share < _HINGE_MIN_SHARE:
+                continue
+            rise = float(est.rotation[2] @ offset)
+            if est.position[2] + rise < r + _HINGE_TABLE_M:
+                continue  # the contacts too low: the tips would hit the table
+            swing = float(np.arccos(np.clip(rise / np.linalg.norm(offset), -1.0, 1.0)))
+            if swing >= best_swing:
+                continue
+            plan = plan_hinge_grasp(
+                half,
+                est.position,
+                est.rotation,
+                axis,
+                offset,
+                tip_radius=r,
+                goal_position=self.goal.position,
+                goal_rotation=self.goal_rotation,
+                reach=reach,
+                reach_at_goal=None if reach is None else self._reach_fn(self.goal.position),
+            )
+            if plan.unreachable == 0:
+                best, best_swing = plan, swing
+        return best
 
     def _move_to_turn_point(self, kind: str, rotation: np.ndarray) -> Primitive:
         """A placed primitive (``"carry"`` lifted, ``"centre"`` slid) that takes the object,
@@ -553,24 +633,27 @@ class TriFingerSystem:
         prim = self._current_primitive()
         goal_p = prim.position if prim.kind == "goal" else None
         reach_goal = None
-        if self.cuboid_reach and self._reach_now is not None:
+        if self._hinge_plan is not None:
+            self.plan = self._hinge_plan  # the cuboid at level 4, hung from a hinge
+        elif (self.cuboid_reach or self.cuboid_l4) and self._reach_now is not None:
             goal_p = prim.position  # the goal, or a carry's intermediate point
             margin = _VIA_MARGIN_M if prim.kind == "carry" else 0.0
             reach_goal = self._reach_beyond(est.position, goal_p, margin)
-        self.plan = plan_grasp(
-            self.ctrl.object_half_sizes,
-            est.position,
-            est.rotation,
-            goal_position=goal_p,
-            rotation_axis=prim.axis,
-            tip_radius=self.ctrl.tip_radius,
-            turn=None if prim.axis is None else prim.rotation @ est.rotation.T,
-            final_rotation=prim.rotation if self._turn_aware_grasp() else None,
-            n_fingers=2 if prim.kind == "centre" else None,
-            reach=self._reach_now,
-            reach_at_goal=reach_goal,
-            min_facing_cos=_FACING_COS if reach_goal is not None else None,
-        )
+        if self._hinge_plan is None:
+            self.plan = plan_grasp(
+                self.ctrl.object_half_sizes,
+                est.position,
+                est.rotation,
+                goal_position=goal_p,
+                rotation_axis=prim.axis,
+                tip_radius=self.ctrl.tip_radius,
+                turn=None if prim.axis is None else prim.rotation @ est.rotation.T,
+                final_rotation=prim.rotation if self._turn_aware_grasp() else None,
+                n_fingers=2 if prim.kind == "centre" else None,
+                reach=self._reach_now,
+                reach_at_goal=reach_goal,
+                min_facing_cos=_FACING_COS if reach_goal is not None else None,
+            )
         at_face = self._pregrasp()
         top = est.position[2] + float(np.max(np.abs(est.rotation) @ self.ctrl.object_half_sizes))
         above = at_face.copy()
@@ -603,7 +686,11 @@ class TriFingerSystem:
         self._in_into = True
 
     def _update_into(self, _ctx=None) -> None:
-        if self.cuboid_reach and self.result is not None and self.result.fallback:
+        if (
+            (self.cuboid_reach or self.cuboid_l4)
+            and self.result is not None
+            and self.result.fallback
+        ):
             # the cuboid: no QP solution (a finger riding over an edge): back to Reset at
             # once (the Into timeout let the fallback torques push on for ~1 s)
             self.events.append(f"{self.t:.3f} s: QP fallback in Into")
@@ -675,9 +762,13 @@ class TriFingerSystem:
             lift = max(est.position[2], position[2]) + _LIFT_M
             far = np.linalg.norm(position[:2] - est.position[:2]) > 0.01
             waypoints = [est.position]
-            if far:
+            if far or self.cuboid_l4:
                 waypoints += [np.r_[est.position[:2], lift], np.r_[position[:2], lift]]
             waypoints.append(position)
+            if self.cuboid_l4 and prim.kind == "goal":
+                # the cuboid turns up there, clear of the table (it swings from its hinge
+                # as it comes off the table on the way up)
+                turn_segment = 1
         self._ref = PoseReference(
             np.array(waypoints),
             est.rotation,
@@ -709,7 +800,7 @@ class TriFingerSystem:
         if self.t - self._last_touch_t > self.drop_time_s:
             self.events.append(f"{self.t:.3f} s: object dropped")
             self.fsm.fail("object dropped (fingertip sensors lost the object)")
-        elif self.cuboid_reach and self.result is not None:
+        elif (self.cuboid_reach or self.cuboid_l4) and self.result is not None:
             # the cuboid: a QP with no solution (a finger riding over the top edge) ran the
             # fallback torques for over a second before the drop was detected: back to Reset
             # after _FALLBACK_TICKS ticks of it in a row

@@ -33,6 +33,8 @@ __all__ = [
     "face_normals_local",
     "finger_directions",
     "is_elongated",
+    "hinge_offset",
+    "plan_hinge_grasp",
 ]
 
 
@@ -354,5 +356,128 @@ def plan_grasp(
         points_all[faces],
         tips_all[faces],
         float(cost),
+        n_bad,
+    )
+
+
+def hinge_offset(half_sizes, axis: int, up_local) -> tuple[np.ndarray, float]:
+    """The two-finger hinge of an elongated object on its faces ±``axis`` that lets it hang
+    with the body direction ``up_local`` (3,) straight up: the contacts are offset from the
+    face centres along ``up_local`` with its ``axis`` component removed (the object hangs
+    from the line through them with its centre of mass straight below it, whatever the
+    fingers do with that line).
+
+    Args:
+        half_sizes: (3,) object half sizes [m].
+        axis: the body axis (0, 1, 2) of the two faces.
+        up_local: (3,) the body direction that should point up while held.
+
+    Returns:
+        (offset (3,) [m] in the object frame, within ``_MAX_SHIFT`` of the face's half sizes,
+        and its unit direction's length before normalising [-]: 0 when ``up_local`` is along
+        ``axis``, where no offset makes it hang that way).
+
+    Raises:
+        InvalidInput: an axis not in (0, 1, 2), bad sizes, a zero ``up_local``.
+    """
+    half = np.asarray(half_sizes, dtype=float)
+    if half.shape != (3,) or not np.all(half > 0):
+        raise InvalidInput(f"half_sizes must be 3 positive lengths [m], got {half_sizes!r}")
+    if axis not in (0, 1, 2):
+        raise InvalidInput(f"axis must be 0, 1 or 2 (a body axis), got {axis!r}")
+    u = np.array(up_local, dtype=float).reshape(-1)
+    if u.shape != (3,) or not np.linalg.norm(u) > 1e-9:
+        raise InvalidInput(f"up_local must be a nonzero 3-vector, got {up_local!r}")
+    u = u / np.linalg.norm(u)
+    u[axis] = 0.0
+    n = float(np.linalg.norm(u))
+    if n < 1e-9:
+        return np.zeros(3), 0.0
+    u /= n
+    others = [i for i in range(3) if i != axis]
+    scale = min(_MAX_SHIFT * half[i] / max(abs(u[i]), 1e-9) for i in others)
+    return scale * u, n
+
+
+def plan_hinge_grasp(
+    half_sizes: np.ndarray,
+    position: np.ndarray,
+    rotation: np.ndarray,
+    axis: int,
+    offset_local: np.ndarray,
+    *,
+    tip_radius: float = 0.01,
+    goal_position: np.ndarray | None = None,
+    goal_rotation: np.ndarray | None = None,
+    reach: Callable[[int, np.ndarray], np.ndarray] | None = None,
+    reach_at_goal: Callable[[int, np.ndarray], np.ndarray] | None = None,
+) -> GraspPlan:
+    """Two fingers on the faces ±``axis`` of an elongated object, the contacts at the face
+    centres + ``offset_local`` (a hinge, see :func:`hinge_offset`); the third finger rests.
+
+    The pair of fingers is the one with the least misalignment between the faces' normals
+    and the fingers' sides at the start and (with ``goal_position`` / ``goal_rotation``) at the
+    goal, plus ``_UNREACHABLE_PENALTY`` for each finger that ``reach`` cannot bring to its
+    contact or pre-grasp point here, or ``reach_at_goal`` to its contact at the goal pose.
+
+    Raises:
+        InvalidInput: an axis not in (0, 1, 2), an offset outside the face, ``reach_at_goal``
+            without ``reach`` and ``goal_position``.
+    """
+    half = np.asarray(half_sizes, dtype=float)
+    if axis not in (0, 1, 2):
+        raise InvalidInput(f"axis must be 0, 1 or 2 (a body axis), got {axis!r}")
+    offset = np.asarray(offset_local, dtype=float).reshape(-1)
+    if offset.shape != (3,) or np.any(np.abs(np.delete(offset, axis)) > np.delete(half, axis)):
+        raise InvalidInput(
+            f"offset_local must be a 3-vector [m] within the faces' half sizes "
+            f"{np.delete(half, axis)!r}, got {offset_local!r}"
+        )
+    if reach_at_goal is not None and (reach is None or goal_position is None):
+        raise InvalidInput(
+            "reach_at_goal needs reach and goal_position, got "
+            f"reach={reach!r}, goal_position={goal_position!r}"
+        )
+    position = np.asarray(position, dtype=float)
+    rotation = np.asarray(rotation, dtype=float)
+    normals = face_normals_local()[[2 * axis, 2 * axis + 1]]
+    points = normals * half[axis] + np.where(np.arange(3) == axis, 0.0, offset)
+    tips = points + tip_radius * normals
+    # the contacts stay clear of the table where the object lies
+    tips_w = position + tips @ rotation.T
+    pre_w = tips_w + _PREGRASP_M * (normals @ rotation.T)
+    end_rot = rotation if goal_rotation is None else np.asarray(goal_rotation, dtype=float)
+    end_pos = position if goal_position is None else np.asarray(goal_position, dtype=float)
+    tips_goal = end_pos + tips @ end_rot.T
+
+    def misalignment(n_world: np.ndarray, at: np.ndarray) -> np.ndarray:
+        nxy = n_world[:, :2] / np.maximum(np.linalg.norm(n_world[:, :2], axis=1)[:, None], 1e-9)
+        return 1.0 - nxy @ finger_directions(at).T  # (2 faces, 3 fingers)
+
+    cost = misalignment(normals @ rotation.T, position) + misalignment(normals @ end_rot.T, end_pos)
+    bad = np.zeros((2, 3), dtype=bool)
+    if reach is not None:
+        for i in range(3):
+            res = np.asarray(reach(i, np.concatenate([tips_w, pre_w])), dtype=float)
+            bad[:, i] = res.reshape(2, -1).max(axis=0) > _REACH_TOL_M
+            if reach_at_goal is not None:
+                bad[:, i] |= np.asarray(reach_at_goal(i, tips_goal), dtype=float) > _REACH_TOL_M
+    cost = cost + _UNREACHABLE_PENALTY * bad
+    best = (np.inf, (0, 1))
+    for fingers in itertools.permutations(range(3), 2):
+        c = float(cost[0, fingers[0]] + cost[1, fingers[1]])
+        if c < best[0]:
+            best = (c, fingers)
+    c, fingers = best
+    order = np.argsort(fingers)
+    fingers_sorted = tuple(int(fingers[k]) for k in order)
+    n_bad = int(sum(bad[k, fingers[k]] for k in range(2)))
+    return GraspPlan(
+        fingers_sorted,
+        tuple(i for i in range(3) if i not in fingers),
+        normals[order],
+        points[order],
+        tips[order],
+        c,
         n_bad,
     )
