@@ -234,10 +234,14 @@ class HybridPolicy(Policy):
       with the tip predicted ``predict_s`` ahead (not while it moves sideways faster than
       ``correction_speed_m_s``): the descent keeps the joints moving, so the friction acts
       the same way and the correction is nearly linear. A one-step-ahead gate at
-      ``hold_height_m``: if the tip predicted ``gate_predict_s`` ahead is not within ``align_fraction`` of the
-      per-side clearance, the z target stops ``hover_lead_m`` below the tip (friction holds
-      it) until aligned or ``max_hold_s``; released unaligned, the peg lands softly
-      (``soft_speed_m_s``, lead ``soft_lead_m``) and searches.
+      ``hold_height_m``: if the tip predicted ``gate_predict_s`` ahead is not within
+      ``align_fraction`` of the per-side clearance, the z target stops ``hover_lead_m`` below
+      the tip (friction holds it) until aligned or ``max_hold_s``. Once released the hole
+      axis is **force controlled** (``landing_force_n`` down, damping
+      ``1.5 landing_force_n / landing_speed_m_s``), so whether the peg enters or lands on
+      the rim it arrives at about ``landing_speed_m_s`` and cannot push harder than the
+      landing force plus the impact (the arm's effective mass along z at the hole is ~9 kg:
+      the 10 ms peak is about the landing force + 0.9 N per mm/s).
     * SEARCH (landed on the rim: ``−f_z > contact_force_n``): the hole axis (world z, the
       hole's axis) is force controlled at ``push_force_n`` down; laterally the set-point
       correction continues plus a Lissajous search of amplitude ``search_amplitude_m``.
@@ -256,8 +260,13 @@ class HybridPolicy(Policy):
             settles, not the z speed; ``slow_height_m`` 6 mm: 1.35 s but F10 max 63 N (the
             tip reaches the rim at speed), with ``max_lead_m`` 5 mm and ``contact_speed_m_s``
             20 mm/s: 1.46 s, 28 N; ``descend_speed_m_s`` 0.15, ``insert_damping`` 50: the same.
-        hold_height_m, hover_lead_m [m], max_hold_s [s], align_fraction [-], soft_speed_m_s
-            [m/s], soft_lead_m [m]: the gate above the entrance (DESCEND).
+        hold_height_m, hover_lead_m [m], max_hold_s [s], align_fraction [-]: the gate above
+            the entrance (DESCEND).
+        landing_force_n [N], landing_speed_m_s [m/s]: the force-controlled landing after the
+            gate (DESCEND; the force must exceed ``contact_force_n`` so a rim landing starts
+            SEARCH). Seed 11, the first 20 episodes per cell: rim landings at 14-15 mm/s,
+            F10 16-17.5 N (they were impedance landings at ~21 mm/s, 23-27 N); 1 mm above
+            F10 <= 20 N 80 -> 100 %, median 1.46 -> 1.44 s.
         max_lead_m: largest lead [m] of the z target below the measured tip near the surface.
         descend_gain [-], predict_s [s], correction_speed_m_s [m/s], descend_rotation_gain
             [-]: the DESCEND correction; gate_predict_s [s] (0.12: 1 mm below, seed 5, the
@@ -335,8 +344,6 @@ class HybridPolicy(Policy):
         hold_height_m: float = 0.0025,
         hover_lead_m: float = 0.001,
         max_hold_s: float = 0.25,
-        soft_speed_m_s: float = 0.01,
-        soft_lead_m: float = 0.006,
         z_friction_offset_m: float = 0.003,
         max_lead_m: float = 0.012,
         descend_gain: float = 0.2,
@@ -367,6 +374,8 @@ class HybridPolicy(Policy):
         free_tilt_phases: tuple[str, ...] = (),
         tilt_damping: float = 1.0,
         friction_compensation: bool = True,
+        landing_force_n: float = 5.0,
+        landing_speed_m_s: float = 0.012,
     ):
         super().__init__(geometry)
         self.friction_compensation = bool(friction_compensation)
@@ -379,7 +388,8 @@ class HybridPolicy(Policy):
                 "descend_speed_m_s": descend_speed_m_s,
                 "descend_decel_m_s2": descend_decel_m_s2,
                 "contact_speed_m_s": contact_speed_m_s,
-                "soft_speed_m_s": soft_speed_m_s,
+                "landing_force_n": landing_force_n,
+                "landing_speed_m_s": landing_speed_m_s,
                 "push_force_n": push_force_n,
                 "insert_force_n": insert_force_n,
                 "max_offset_m": max_offset_m,
@@ -422,8 +432,6 @@ class HybridPolicy(Policy):
         self.hold_height_m = float(hold_height_m)
         self.hover_lead_m = float(hover_lead_m)
         self.max_hold_s = float(max_hold_s)
-        self.soft_speed_m_s = float(soft_speed_m_s)
-        self.soft_lead_m = float(soft_lead_m)
         self.z_friction_offset_m = float(z_friction_offset_m)
         self.descend_gain = float(descend_gain)
         self.straight_descend_gain = float(straight_descend_gain)
@@ -456,6 +464,8 @@ class HybridPolicy(Policy):
             )
         self.free_tilt_phases = tuple(HybridPhase(p) for p in free_tilt_phases)
         self.tilt_damping = float(tilt_damping)
+        self.landing_force_n = float(landing_force_n)
+        self.landing_speed_m_s = float(landing_speed_m_s)
         self.push_force_n = float(push_force_n)
         self.push_damping = float(push_damping)
         self.contact_force_n = float(contact_force_n)
@@ -499,7 +509,6 @@ class HybridPolicy(Policy):
         self.out_since = None  # INSERT: since when the tip is back above the surface [s]
         self.released = False  # DESCEND: aligned, going down through the entrance
         self.hold_start = None
-        self.timed_out = False  # DESCEND: released without alignment after ``max_hold_s``
         height = obs.position[2] - g.surface_z
         lateral = float(np.max(np.abs(obs.position[:2] - g.hole_position[:2])))
         self.transfer_z = max(obs.position[2], g.surface_z + self.clear_height_m)
@@ -608,12 +617,8 @@ class HybridPolicy(Policy):
             self.descend_speed_m_s,
         )
         z = self.target_position[2] - 0.1 * float(speed)
-        lead = self.max_lead_m
-        if self.timed_out:  # released unaligned: it lands on the rim, so softly
-            z = self.target_position[2] - 0.1 * self.soft_speed_m_s
-            lead = self.soft_lead_m
         if height < self.slow_height_m:  # a landing on the rim pushes with at most K lead
-            z = max(z, obs.position[2] - lead)
+            z = max(z, obs.position[2] - self.max_lead_m)
         # the gate looks one step ahead (at 40 mm/s the tip moves 4 mm per step)
         if not self.released and height + 0.1 * min(obs.velocity[2], 0.0) < self.hold_height_m:
             predicted = obs.position[:2] + self.gate_predict_s * obs.velocity[:2]
@@ -622,13 +627,15 @@ class HybridPolicy(Policy):
             if self.hold_start is None:
                 self.hold_start = obs.t
             aligned = lateral < self.align_tol_m and tilt < self.align_tol_rad
-            self.timed_out = not aligned and obs.t - self.hold_start > self.max_hold_s
-            if aligned or self.timed_out:
+            if aligned or obs.t - self.hold_start > self.max_hold_s:
                 self.released = True
             else:  # hover: the z target stops where it is (never far below the tip)
                 z = max(self.target_position[2], obs.position[2] - self.hover_lead_m)
         self.target_position = np.r_[g.hole_position[:2] + self.offset_xy, z]
         self.target_rotation = self._aligned_rotation()
+        if self.released:  # the landing: force controlled along the axis, at a set speed
+            damping = 1.5 * self.landing_force_n / self.landing_speed_m_s
+            return self._force_command(_stiffness(STIFFNESS_MAX[0]), self.landing_force_n, damping)
         target = pin.SE3(self.target_rotation, self.target_position.copy())
         return Command(target, _stiffness(STIFFNESS_MAX[0]))
 
