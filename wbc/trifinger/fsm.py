@@ -117,6 +117,11 @@ _HINGE_FACE_SIN = 0.3  # cuboid L4 hinge: its faces this close to vertical where
 _HINGE_TILT_SIN = 0.8  # cuboid L4 hinge: the line through it this close to level at the goal [-]
 _HINGE_MIN_SHARE = 0.3  # cuboid L4 hinge: the goal's up direction this far off the line [-]
 _HINGE_TABLE_M = 0.004  # cuboid L4 hinge: the tip spheres clear the table by this [m]
+_HINGE_MAX_SWING_RAD = np.radians(65.0)  # cuboid L4 hinge: at most this swing off the table
+_HINGE_MAX_YAW_RAD = np.radians(100.0)  # cuboid L4 hinge: its line turned at most this much
+_ROLL_RISE = 0.6  # cuboid L4 roll: the hinge's up direction (1, 0, this) in the end face [-]
+_ROLL_HEIGHT_M = 0.04  # cuboid L4 roll: the centre's height while it swings [m]
+_MAX_ROLLS = 2  # cuboid L4: at most this many rolls onto another long face
 
 
 def level_rotation(rotation: np.ndarray) -> np.ndarray:
@@ -213,6 +218,7 @@ class TriFingerSystem:
         self.cuboid_reach = elongated and self.level != 4
         self._last_via: np.ndarray | None = None
         self._hinge_plan: GraspPlan | None = None
+        self._rolls = 0
         self.tip_velocities = np.zeros((3, 3))
         self.touch = np.zeros(3)
         self.t = 0.0
@@ -288,6 +294,15 @@ class TriFingerSystem:
                     Primitive("goal", self.goal.position, self.goal_rotation, None, False)
                 ]
                 return
+            roll = self._cuboid_roll() if self._rolls < _MAX_ROLLS else None
+            if roll is not None:
+                # no hinge from this face: roll it onto the long face that has one (hung
+                # from its end faces, it swings over as it comes off the table), put it down
+                self._hinge_plan, rolled = roll
+                self.primitives = [
+                    Primitive("turn", np.r_[np.nan, np.nan, _ROLL_HEIGHT_M], rolled, None, True)
+                ]
+                return
             rotation = self._best_yaw(est.rotation)
             self.primitives = [Primitive("goal", self.goal.position, rotation, None, False)]
             via = self._cuboid_via()
@@ -353,46 +368,104 @@ class TriFingerSystem:
         turned = np.stack([pin.exp3(z * a) @ rotation for a in yaws])
         return turned[int(np.argmin(rotation_angles(self.goal_rotation, turned)))]
 
-    def _cuboid_hinge(self) -> GraspPlan | None:
-        """The cuboid at level 4: the two-finger hinge (:func:`hinge_offset`) from which it
-        hangs in the goal orientation, on a pair of faces vertical where it lies, the line
-        through it within asin(_HINGE_TILT_SIN) of level at the goal, the contacts high
-        enough for the tips to clear the table, both fingers reaching them here and at the
-        goal; of those, the one that swings it least when lifted. None if there is none."""
-        est = self.estimator.estimate
+    def _hinge_options(
+        self, rotation: np.ndarray, position: np.ndarray
+    ) -> list[tuple[float, int, np.ndarray]]:
+        """The goal hinges (:func:`hinge_offset`) of the cuboid resting at ``rotation``,
+        ``position`` [m]: on a pair of faces vertical there, the line through the contacts
+        within asin(_HINGE_TILT_SIN) of level at the goal and turned by at most
+        _HINGE_MAX_YAW_RAD about the vertical on the way, the contacts high enough for the
+        tips to clear the table, the swing as it comes off the table at most
+        _HINGE_MAX_SWING_RAD. Each as (score, axis, offset (3,) [m]): swing + line yaw
+        [rad] / 2, lowest first."""
         half, r = self.ctrl.object_half_sizes, self.ctrl.tip_radius
-        up_goal = self.goal_rotation.T @ np.array([0.0, 0.0, 1.0])
-        reach = self._reach_now
-        best, best_swing = None, np.inf
+        goal = self.goal_rotation
+        up_goal = goal.T @ np.array([0.0, 0.0, 1.0])
+        out = []
         for axis in range(3):
-            if abs(est.rotation[2, axis]) > _HINGE_FACE_SIN:
-                continue  # top / bottom faces where it lies
-            if abs(self.goal_rotation[2, axis]) > _HINGE_TILT_SIN:
-                continue  # the line near vertical at the goal: one finger under the other
+            if abs(rotation[2, axis]) > _HINGE_FACE_SIN or abs(goal[2, axis]) > _HINGE_TILT_SIN:
+                continue  # top / bottom faces where it lies; one finger under the other at the goal
             offset, share = hinge_offset(half, axis, up_goal)
-            if share < _HINGE_MIN_SHARE:
-                continue
-            rise = float(est.rotation[2] @ offset)
-            if est.position[2] + rise < r + _HINGE_TABLE_M:
-                continue  # the contacts too low: the tips would hit the table
+            rise = float(rotation[2] @ offset)
+            if share < _HINGE_MIN_SHARE or position[2] + rise < r + _HINGE_TABLE_M:
+                continue  # no offset hangs it so, or the tips would hit the table
             swing = float(np.arccos(np.clip(rise / np.linalg.norm(offset), -1.0, 1.0)))
-            if swing >= best_swing:
-                continue
+            d0, d1 = rotation[:2, axis], goal[:2, axis]
+            yaw = abs(float(np.arctan2(d0[0] * d1[1] - d0[1] * d1[0], d0 @ d1)))
+            if swing <= _HINGE_MAX_SWING_RAD and yaw <= _HINGE_MAX_YAW_RAD:
+                out.append((swing + 0.5 * yaw, axis, offset))
+        return sorted(out, key=lambda o: o[0])
+
+    def _cuboid_hinge(self) -> GraspPlan | None:
+        """The cuboid at level 4: the first of :meth:`_hinge_options` where it lies that
+        both fingers reach, here and at the goal pose. None if there is none."""
+        est = self.estimator.estimate
+        reach = self._reach_now
+        for _, axis, offset in self._hinge_options(est.rotation, est.position):
             plan = plan_hinge_grasp(
-                half,
+                self.ctrl.object_half_sizes,
                 est.position,
                 est.rotation,
                 axis,
                 offset,
-                tip_radius=r,
+                tip_radius=self.ctrl.tip_radius,
                 goal_position=self.goal.position,
                 goal_rotation=self.goal_rotation,
                 reach=reach,
                 reach_at_goal=None if reach is None else self._reach_fn(self.goal.position),
             )
             if plan.unreachable == 0:
-                best, best_swing = plan, swing
-        return best
+                return plan
+        return None
+
+    def _cuboid_roll(self) -> tuple[GraspPlan, np.ndarray] | None:
+        """The cuboid at level 4 with no goal hinge where it lies: a regrasp that sets it
+        down in a face-up orientation from which there is one (:meth:`_hinge_options`):
+        rolled about its long axis onto the next long face (90 deg either way; hung from its
+        end faces, offset towards the face that comes up and ``_ROLL_RISE`` up so that the
+        tips clear the table: it swings over as it comes off the table) or not, and turned
+        about the vertical by at most 90 deg (the line through the end faces turned by the
+        fingers). The (plan, orientation to set it down in) of the lowest hinge score +
+        roll / 4 + yaw / 2 [rad] that both fingers reach; None if there is none."""
+        est = self.estimator.estimate
+        half = self.ctrl.object_half_sizes
+        long = int(np.argmax(half))
+        if abs(est.rotation[2, long]) > _HINGE_FACE_SIN:
+            return None  # on an end face
+        z = np.array([0.0, 0.0, 1.0])
+        up_now = est.rotation.T @ z
+        options = []
+        for sign in (1.0, -1.0, 0.0):
+            rolled = level_rotation(
+                pin.exp3(est.rotation[:, long] * sign * np.pi / 2) @ est.rotation
+            )
+            k = int(np.argmax(np.abs(rolled[2])))
+            side = np.zeros(3)
+            side[k] = np.sign(rolled[2, k])  # the body axis that comes up
+            offset, _ = hinge_offset(half, long, side + (_ROLL_RISE if sign else 1.0) * up_now)
+            for yaw in np.radians(np.arange(-90.0, 90.1, 15.0)):
+                if sign == 0.0 and yaw == 0.0:
+                    continue  # no turn: not a regrasp
+                end = pin.exp3(z * yaw) @ rolled
+                hinges = self._hinge_options(end, est.position)
+                if hinges:
+                    score = hinges[0][0] + 0.25 * abs(sign) * np.pi / 2 + 0.5 * abs(yaw)
+                    options.append((score, offset, end))
+        reach = self._reach_now
+        for _, offset, end in sorted(options, key=lambda o: o[0]):
+            plan = plan_hinge_grasp(
+                half,
+                est.position,
+                est.rotation,
+                long,
+                offset,
+                tip_radius=self.ctrl.tip_radius,
+                goal_rotation=end,
+                reach=reach,
+            )
+            if plan.unreachable == 0:
+                return plan, end
+        return None
 
     def _move_to_turn_point(self, kind: str, rotation: np.ndarray) -> Primitive:
         """A placed primitive (``"carry"`` lifted, ``"centre"`` slid) that takes the object,
@@ -839,7 +912,7 @@ class TriFingerSystem:
         # put it down with the face that is up now (snap to the nearest face-up orientation)
         down = est.position.copy()
         rotation = prim.rotation
-        if self.level == 4:
+        if self.level == 4 and not self.cuboid_l4:
             # level 4: onto the table, the target a little inside it (the object ends resting
             # flat on its face, pressed down, instead of hanging a few mm above the table on a
             # corner: let go there, it lands on an edge and rolls onto the next face)
@@ -847,9 +920,13 @@ class TriFingerSystem:
             half_z = float(np.abs(rotation[2]) @ self.ctrl.object_half_sizes)
             down[2] = half_z - _PLACE_PRESS_M
         else:
+            # (the cuboid at level 4 too: pressed down, hung from a hinge, it turns about the
+            # hinge; let go 2 mm above the table, it falls onto the face nearest to down)
             half_z = float(np.abs(est.rotation[2]) @ self.ctrl.object_half_sizes)
             down[2] = half_z + 0.002
         self._place_rest_m = half_z
+        if self.cuboid_l4 and prim.kind == "turn":
+            self._rolls += 1
         self._resting_since = None
         self._ref = PoseReference(
             np.array([est.position, down]),
@@ -864,7 +941,7 @@ class TriFingerSystem:
         if self._current_primitive().kind == "flip" and self.release_flips:
             # let go at once: lowering it on a hinge of two fingers lets it turn on
             return True
-        if self.level == 4:
+        if self.level == 4 and not self.cuboid_l4:
             return self._resting()
         return self._ref.done(self.t) and self.fsm.time_in_state(self.t) > self._ref.duration + 0.3
 
