@@ -408,7 +408,9 @@ class TriFingerController:
                 None if accelerations is None else accelerations[i],
             )
 
-    def object_wrench(self, t: float, estimate, reference) -> np.ndarray:
+    def object_wrench(
+        self, t: float, estimate, reference, free_axis: np.ndarray | None = None
+    ) -> np.ndarray:
         """The holistic object command ``w*`` (6,) [N; N·m] and the object accelerations.
 
         Args:
@@ -417,21 +419,30 @@ class TriFingerController:
                 ``angular_velocity``.
             reference: object reference with ``position``, ``velocity``, ``acceleration``,
                 ``rotation``, ``angular_velocity``.
+            free_axis: (3,) unit world axis about which the orientation is not controlled
+                (the line through two point contacts): its parts of the orientation error
+                (before the integral), the angular velocity error and the moment are
+                dropped. None: all three axes.
         """
         g = self.gains
         e_p = reference.position - estimate.position
         e_v = reference.velocity - estimate.velocity
         acc = self.object_pid(t, e_p, e_v, reference.acceleration)
         e_r = pin.log3(reference.rotation @ estimate.rotation.T)
-        alpha = g.rotation_kp * e_r + g.rotation_kd * (
-            reference.angular_velocity - estimate.angular_velocity
-        )
+        e_w = reference.angular_velocity - estimate.angular_velocity
+        if free_axis is not None:
+            e_r = e_r - (e_r @ free_axis) * free_axis
+            e_w = e_w - (e_w @ free_axis) * free_axis
+        alpha = g.rotation_kp * e_r + g.rotation_kd * e_w
         if g.rotation_ki > 0.0:
             alpha += g.rotation_ki * self.rotation_integral.update(t, e_r)
         wrench = np.empty(6)
         wrench[:3] = self.object_mass * acc
         wrench[2] += self.object_mass * GRAVITY_MPS2
         wrench[3:] = self.object_inertia_world(estimate.rotation) @ alpha
+        if free_axis is not None:
+            alpha = alpha - (alpha @ free_axis) * free_axis
+            wrench[3:] -= (wrench[3:] @ free_axis) * free_axis
         return wrench, acc, alpha
 
     def object_inertia_world(self, rotation: np.ndarray) -> np.ndarray:
@@ -450,14 +461,13 @@ class TriFingerController:
         self.set_normals(normals_world)
         r = tips_world - estimate.position
         if self.mode is GraspMode.QP:
-            wrench, acc, alpha = self.object_wrench(t, estimate, reference)
+            free = None
             if self.hinge_free and len(self.fingers) == 2:
                 # two point contacts: no moment about the line through them (the object
                 # hangs from it); that part of the orientation command is dropped
                 d = tips_world[1] - tips_world[0]
-                d = d / max(float(np.linalg.norm(d)), 1e-9)
-                alpha = alpha - (alpha @ d) * d
-                wrench[3:] -= (wrench[3:] @ d) * d
+                free = d / max(float(np.linalg.norm(d)), 1e-9)
+            wrench, acc, alpha = self.object_wrench(t, estimate, reference, free)
             self.wrench_command = wrench
             self.wrench_task.set_object_center(estimate.position)
             self.wrench_task.set_target(wrench)
