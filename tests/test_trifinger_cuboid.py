@@ -230,3 +230,178 @@ def test_is_elongated_tells_the_cuboid_from_the_cube():
     assert is_elongated(np.roll(CUBOID_HALF_M, 1))
     assert not is_elongated(np.full(3, 0.0325))
     assert not is_elongated([0.04, 0.04, 0.01])  # flat: the two longest halves are equal
+
+
+# ---------------------------------------------------------------- level 4: hinges and rolls
+Z = np.array([0.0, 0.0, 1.0])
+
+
+def _random_rotation(seed: int) -> np.ndarray:
+    q = np.random.default_rng(seed).normal(size=4)
+    q /= np.linalg.norm(q)
+    return pin.Quaternion(q[0], q[1], q[2], q[3]).toRotationMatrix()
+
+
+@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize("axis", [0, 1])
+def test_hinge_offset_hangs_the_cuboid_in_the_goal_orientation(seed, axis):
+    """Two point contacts on the faces ±axis, both offset by hinge_offset(goal's up): in the
+    goal orientation the centre of mass lies in the vertical plane through the line between
+    them, below it (gravity has no moment about the line: the only way a hinge holds it
+    there), the offset within 0.7 of the faces' half sizes."""
+    from wbc.trifinger.grasp import hinge_offset
+
+    goal = _random_rotation(seed)
+    offset, share = hinge_offset(CUBOID_HALF_M, axis, goal.T @ Z)
+    if share < 0.05:
+        pytest.skip("the goal's up direction is along the axis: no hinge")
+    others = [i for i in range(3) if i != axis]
+    assert offset[axis] == 0.0
+    assert np.all(np.abs(offset[others]) <= 0.7 * CUBOID_HALF_M[others] + 1e-12), offset
+    centre = np.array([0.02, -0.03, 0.08])
+    e = np.eye(3)[axis] * CUBOID_HALF_M[axis]
+    p1, p2 = (centre + goal @ (s * e + offset) for s in (1.0, -1.0))
+    d = (p2 - p1) / np.linalg.norm(p2 - p1)
+    c = centre - p1
+    to_com = c - (c @ d) * d  # from the line to the centre of mass, perpendicular to it
+    assert np.linalg.norm(to_com) > 0.005
+    # in the vertical plane through the line (no gravity moment about it), below it
+    assert abs(d @ np.cross(to_com, Z)) < 1e-12 and to_com[2] < -0.001, to_com
+
+
+def test_hinge_offset_errors_and_an_up_direction_along_the_axis():
+    from wbc.errors import InvalidInput
+    from wbc.trifinger.grasp import hinge_offset
+
+    offset, share = hinge_offset(CUBOID_HALF_M, 1, [0.0, 2.0, 0.0])
+    assert share == 0.0 and np.all(offset == 0.0)
+    with pytest.raises(InvalidInput, match="axis must be 0, 1 or 2"):
+        hinge_offset(CUBOID_HALF_M, 3, Z)
+    with pytest.raises(InvalidInput, match="up_local must be a nonzero 3-vector"):
+        hinge_offset(CUBOID_HALF_M, 0, np.zeros(3))
+    with pytest.raises(InvalidInput, match="half_sizes must be 3 positive lengths"):
+        hinge_offset([0.01, -0.04, 0.01], 0, Z)
+
+
+def test_long_axis_hinge_is_on_the_end_faces():
+    """A turn about the long axis (y): plan_hinge_grasp(axis=1) puts the two fingers on the
+    end faces, 80 mm apart along the long axis, the contacts offset within the faces and
+    their tips clear of the table; the third finger rests."""
+    from wbc.trifinger.grasp import hinge_offset, plan_hinge_grasp
+
+    rotation = pin.utils.rpyToMatrix(0.0, 0.0, np.radians(35.0))
+    centre = np.array([0.02, 0.01, CUBOID_HALF_M[2]])
+    offset, _ = hinge_offset(CUBOID_HALF_M, 1, [1.0, 0.0, 0.6])  # the +x face comes up
+    plan = plan_hinge_grasp(CUBOID_HALF_M, centre, rotation, 1, offset, tip_radius=0.01)
+    assert len(plan.fingers) == 2 and len(plan.resting) == 1
+    np.testing.assert_allclose(np.abs(plan.normals_local[:, 1]), 1.0)
+    np.testing.assert_allclose(np.abs(plan.points_local[:, 1]), CUBOID_HALF_M[1], atol=1e-12)
+    points = plan.points_local @ rotation.T + centre
+    np.testing.assert_allclose(np.linalg.norm(points[0] - points[1]), 0.08, atol=1e-12)
+    # the line through them is the long axis (world), shifted by the offset
+    d = (points[1] - points[0]) / 0.08
+    np.testing.assert_allclose(abs(d @ rotation[:, 1]), 1.0, atol=1e-12)
+    np.testing.assert_allclose(plan.points_local[:, [0, 2]], [offset[[0, 2]]] * 2, atol=1e-12)
+    tips = plan.tips_world(centre, rotation)
+    assert np.all(tips[:, 2] > 0.01 + 0.004), tips  # the tip spheres clear the table
+
+
+def test_plan_hinge_grasp_errors():
+    from wbc.errors import InvalidInput
+    from wbc.trifinger.grasp import plan_hinge_grasp
+
+    pose = (CUBOID_HALF_M, np.array([0.0, 0.0, 0.01]), np.eye(3))
+    with pytest.raises(InvalidInput, match="axis must be 0, 1 or 2"):
+        plan_hinge_grasp(*pose, -1, np.zeros(3))
+    with pytest.raises(InvalidInput, match="within the faces' half sizes"):
+        plan_hinge_grasp(*pose, 1, [0.02, 0.0, 0.0])  # 2 cm off on a 2 cm wide end face
+    with pytest.raises(InvalidInput, match="reach_at_goal needs reach and goal_position"):
+        plan_hinge_grasp(*pose, 1, np.zeros(3), reach_at_goal=lambda i, p: p)
+
+
+def test_object_wrench_free_axis_drops_the_moment_about_the_hinge():
+    """object_wrench(free_axis=d): neither the angular acceleration nor the moment has a
+    part along d (two point contacts cannot make it); without it they do."""
+    from types import SimpleNamespace
+
+    from wbc.trifinger.controller import Gains, TriFingerController
+    from wbc.trifinger.episode import make_scene
+
+    ctrl = TriFingerController(make_scene("cuboid"), gains=Gains.cuboid())
+    est = SimpleNamespace(
+        position=np.zeros(3), rotation=np.eye(3), velocity=np.zeros(3),
+        angular_velocity=np.array([0.1, -0.2, 0.3]),
+    )  # fmt: skip
+    ref = SimpleNamespace(
+        position=np.zeros(3), velocity=np.zeros(3), acceleration=np.zeros(3),
+        rotation=_random_rotation(3), angular_velocity=np.zeros(3),
+    )  # fmt: skip
+    d = np.array([1.0, 1.0, 0.0]) / np.sqrt(2.0)
+    full, _, alpha_full = ctrl.object_wrench(0.0, est, ref)
+    free, _, alpha = ctrl.object_wrench(0.0, est, ref, free_axis=d)
+    assert abs(full[3:] @ d) > 1e-6 and abs(alpha_full @ d) > 1.0
+    assert abs(free[3:] @ d) < 1e-15 and abs(alpha @ d) < 1e-12
+    np.testing.assert_allclose(free[:3], full[:3])  # the force is untouched
+    # across the axis the angular acceleration is the same
+    np.testing.assert_allclose(alpha, alpha_full - (alpha_full @ d) * d, atol=1e-9)
+
+
+def test_level4_cuboid_hinge_here_or_a_roll_first():
+    """L4 goal 15 (its up direction 37 deg from the start's): a goal hinge where it lies,
+    both fingers reaching it (one 'goal' primitive). L4 goal 7 (the goal's up direction
+    below the horizon in the start's body frame: no hinge can hang it so from here): a roll
+    first, onto a long face (its long axis stays horizontal, another face comes up) from
+    which a goal hinge is feasible."""
+    system, task, _ = _cuboid_system(4, 15)
+    system._make_primitives()
+    assert [p.kind for p in system.primitives] == ["goal"]
+    plan = system._hinge_plan
+    assert plan is not None and plan.unreachable == 0
+    system, task, _ = _cuboid_system(4, 7)
+    start = system.estimator.estimate.rotation
+    assert system._hinge_options(start, task.start.position) == []
+    system._make_primitives()
+    assert [p.kind for p in system.primitives] == ["turn"] and system.primitives[0].place
+    rolled = system.primitives[0].rotation
+    assert abs(rolled[2, 1]) < 1e-9  # the long axis level
+    assert abs(rolled[2, 2]) < 1e-9  # the face that was up is on a side now
+    assert system._hinge_options(rolled, task.start.position)
+    assert system._hinge_plan.unreachable == 0
+    np.testing.assert_allclose(np.abs(system._hinge_plan.normals_local[:, 1]), 1.0)
+
+
+def test_level4_cuboid_roll_primitive_reaches_its_orientation():
+    """L4 goal 6: the first primitive rolls the cuboid about its long axis (hung from its
+    end faces, it swings over as it comes off the table) and turns it about the vertical;
+    put down and let go, it rests within 10 deg of that primitive's orientation (5.8)."""
+    from wbc.trifinger.benchmark import goal_set
+    from wbc.trifinger.episode import EpisodeConfig, run_episode
+
+    task = goal_set(4, 7, half_sizes_m=CUBOID_HALF_M)[6]
+    seen: dict = {}
+
+    def watch(t, plant, system):
+        if system.state == "place" and "planned" not in seen:
+            seen["planned"] = system.primitives[0].rotation.copy()
+            seen["kind"] = system.primitives[0].kind
+        if "planned" in seen and system.state == "reset" and "error" not in seen:
+            r = seen["planned"].T @ system.estimator.estimate.rotation
+            seen["error"] = float(np.linalg.norm(pin.log3(r)))
+
+    config = EpisodeConfig(object="cuboid", seconds=5.6, stop_when_held=False, record=False)
+    run_episode(task, config, on_tick=watch)
+    assert seen.get("kind") == "turn", seen
+    assert seen["error"] < np.radians(10.0), np.degrees(seen["error"])
+
+
+@pytest.mark.slow
+def test_level4_cuboid_episode():
+    """L4 goal 6, the full 15 s: a roll, then a goal hinge; last-step cost 0.0138 (4.9 deg,
+    0.1 mm) in the run that set the bound 0.05."""
+    from wbc.trifinger.benchmark import goal_set
+    from wbc.trifinger.episode import EpisodeConfig, run_episode
+
+    task = goal_set(4, 7, half_sizes_m=CUBOID_HALF_M)[6]
+    config = EpisodeConfig(object="cuboid", seconds=15.0, stop_when_held=False, record=False)
+    result = run_episode(task, config)
+    assert result.cost < 0.05, (result.cost, result.events)
