@@ -118,6 +118,7 @@ _HINGE_TILT_SIN = 0.8  # cuboid L4 hinge: the line through it this close to leve
 _HINGE_MIN_SHARE = 0.3  # cuboid L4 hinge: the goal's up direction this far off the line [-]
 _HINGE_TABLE_M = 0.004  # cuboid L4 hinge: the tip spheres clear the table by this [m]
 _HINGE_MAX_SWING_RAD = np.radians(65.0)  # cuboid L4 hinge: at most this swing off the table
+_HINGE_LAST_SWING_RAD = np.radians(80.0)  # cuboid L4 hinge: ... when no roll helps
 _HINGE_MAX_YAW_RAD = np.radians(100.0)  # cuboid L4 hinge: its line turned at most this much
 _ROLL_RISE = 0.6  # cuboid L4 roll: the hinge's up direction (1, 0, this) in the end face [-]
 _ROLL_HEIGHT_M = 0.04  # cuboid L4 roll: the centre's height while it swings [m]
@@ -295,7 +296,15 @@ class TriFingerSystem:
                 ]
                 return
             roll = self._cuboid_roll() if self._rolls < _MAX_ROLLS else None
-            if roll is not None:
+            if roll is None:
+                # no roll helps (the goal stands it on an end): a hinge with a larger swing
+                self._hinge_plan = self._cuboid_hinge(_HINGE_LAST_SWING_RAD)
+                if self._hinge_plan is not None:
+                    self.primitives = [
+                        Primitive("goal", self.goal.position, self.goal_rotation, None, False)
+                    ]
+                    return
+            else:
                 # no hinge from this face: roll it onto the long face that has one (hung
                 # from its end faces, it swings over as it comes off the table), put it down
                 self._hinge_plan, rolled = roll
@@ -369,14 +378,14 @@ class TriFingerSystem:
         return turned[int(np.argmin(rotation_angles(self.goal_rotation, turned)))]
 
     def _hinge_options(
-        self, rotation: np.ndarray, position: np.ndarray
+        self, rotation: np.ndarray, position: np.ndarray, max_swing: float = _HINGE_MAX_SWING_RAD
     ) -> list[tuple[float, int, np.ndarray]]:
         """The goal hinges (:func:`hinge_offset`) of the cuboid resting at ``rotation``,
         ``position`` [m]: on a pair of faces vertical there, the line through the contacts
         within asin(_HINGE_TILT_SIN) of level at the goal and turned by at most
         _HINGE_MAX_YAW_RAD about the vertical on the way, the contacts high enough for the
         tips to clear the table, the swing as it comes off the table at most
-        _HINGE_MAX_SWING_RAD. Each as (score, axis, offset (3,) [m]): swing + line yaw
+        ``max_swing`` [rad]. Each as (score, axis, offset (3,) [m]): swing + line yaw
         [rad] / 2, lowest first."""
         half, r = self.ctrl.object_half_sizes, self.ctrl.tip_radius
         goal = self.goal_rotation
@@ -392,16 +401,17 @@ class TriFingerSystem:
             swing = float(np.arccos(np.clip(rise / np.linalg.norm(offset), -1.0, 1.0)))
             d0, d1 = rotation[:2, axis], goal[:2, axis]
             yaw = abs(float(np.arctan2(d0[0] * d1[1] - d0[1] * d1[0], d0 @ d1)))
-            if swing <= _HINGE_MAX_SWING_RAD and yaw <= _HINGE_MAX_YAW_RAD:
+            if swing <= max_swing and yaw <= _HINGE_MAX_YAW_RAD:
                 out.append((swing + 0.5 * yaw, axis, offset))
         return sorted(out, key=lambda o: o[0])
 
-    def _cuboid_hinge(self) -> GraspPlan | None:
-        """The cuboid at level 4: the first of :meth:`_hinge_options` where it lies that
-        both fingers reach, here and at the goal pose. None if there is none."""
+    def _cuboid_hinge(self, max_swing: float = _HINGE_MAX_SWING_RAD) -> GraspPlan | None:
+        """The cuboid at level 4: the first of :meth:`_hinge_options` (swing at most
+        ``max_swing`` [rad]) where it lies that both fingers reach, here and at the goal
+        pose. None if there is none."""
         est = self.estimator.estimate
         reach = self._reach_now
-        for _, axis, offset in self._hinge_options(est.rotation, est.position):
+        for _, axis, offset in self._hinge_options(est.rotation, est.position, max_swing):
             plan = plan_hinge_grasp(
                 self.ctrl.object_half_sizes,
                 est.position,
