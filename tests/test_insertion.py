@@ -84,8 +84,8 @@ def test_hybrid_inserts_at_1mm_from_a_straight_start(system, geometry):
 
 def test_hybrid_inserts_at_1mm_from_below_the_surface(system, geometry):
     """Below the base's surface beside it: rise first, then across, then down (measured with
-    the friction compensation: 1.66 s straight into the hole, 10 ms-averaged peak 11.0 N;
-    without it 1.78 s after a short rim search, 11.2 N)."""
+    the friction compensation, the transfer feed-forward and the force-controlled landing:
+    1.45 s straight into the hole, 10 ms-averaged peak 9.8 N; round 5: 1.66 s, 11.0 N)."""
     rng = np.random.default_rng([0, 10, SCENARIOS.index("below")])  # the table's first start
     start = sample_start("below", geometry, rng)
     assert start[0][2] < geometry.surface_z

@@ -225,7 +225,11 @@ class HybridPolicy(Policy):
       ``transfer_decel_m_s2``, aimed ``transfer_lead_m`` past the hole along the way of
       travel (that lead is the first lateral set-point offset of DESCEND). Default 0: with the
       joint-friction compensation on the peg no longer stops short (it was 12 mm against the
-      friction lag; with the compensation 12 mm overshoots onto the rim).
+      friction lag; with the compensation 12 mm overshoots onto the rim). The target runs
+      ``transfer_feedforward_s`` times the path velocity ahead of the path: the impedance
+      has no velocity feed-forward, so a tip tracking a ramp lags it by ``K⁻¹ D v`` (critical
+      damping, ~0.13-0.17 s at 1000 N/m on this arm); without it the tip arrived ~35 mm
+      behind and the descent's lateral transient (±2-4 mm at the gate) made the gate hover.
     * DESCEND: down the hole axis with impedance on every axis, no stop above the entrance.
       The target comes down at ``descend_speed_m_s`` and brakes at ``descend_decel_m_s2`` to
       ``contact_speed_m_s`` at ``slow_height_m``; below that it leads the tip by at most
@@ -262,6 +266,15 @@ class HybridPolicy(Policy):
             20 mm/s: 1.46 s, 28 N; ``descend_speed_m_s`` 0.15, ``insert_damping`` 50: the same.
         hold_height_m, hover_lead_m [m], max_hold_s [s], align_fraction [-]: the gate above
             the entrance (DESCEND).
+        transfer_feedforward_s [s]: velocity feed-forward of the TRANSFER target (see
+            TRANSFER); transfer_correction_speed_m_s [m/s]: after a transfer the set-point
+            correction waits for the tip to move sideways slower than this (not
+            ``correction_speed_m_s``): at 60 mm/s the correction integrated the turning points
+            of the arrival swing (offsets of 2.5 mm, the tip then crept 1-2 mm off the axis
+            during the gate's hover). Seed 11, the first 20 episodes: 1 mm above median
+            1.44 -> 1.36 s, 0.5 mm above 1.83 -> 1.73 s, 1 mm below 1.75 -> 1.75 s, 0.5 mm
+            below 2.05 -> 2.00 s; either alone was worse (feed-forward alone: 1 mm above
+            1.69 s, below 2.04 s). Straight starts keep ``correction_speed_m_s``.
         landing_force_n [N], landing_speed_m_s [m/s]: the force-controlled landing after the
             gate (DESCEND; the force must exceed ``contact_force_n`` so a rim landing starts
             SEARCH). Seed 11, the first 20 episodes per cell: rim landings at 14-15 mm/s,
@@ -376,6 +389,8 @@ class HybridPolicy(Policy):
         friction_compensation: bool = True,
         landing_force_n: float = 5.0,
         landing_speed_m_s: float = 0.012,
+        transfer_feedforward_s: float = 0.15,
+        transfer_correction_speed_m_s: float = 0.02,
     ):
         super().__init__(geometry)
         self.friction_compensation = bool(friction_compensation)
@@ -466,6 +481,9 @@ class HybridPolicy(Policy):
         self.tilt_damping = float(tilt_damping)
         self.landing_force_n = float(landing_force_n)
         self.landing_speed_m_s = float(landing_speed_m_s)
+        self.transfer_feedforward_s = float(transfer_feedforward_s)
+        self.transfer_correction_speed_m_s = float(transfer_correction_speed_m_s)
+        self._speed_now = self.correction_speed_m_s
         self.push_force_n = float(push_force_n)
         self.push_damping = float(push_damping)
         self.contact_force_n = float(contact_force_n)
@@ -523,15 +541,18 @@ class HybridPolicy(Policy):
         else:
             self._set_phase(HybridPhase.TRANSFER, obs)
         # a start straight above the hole (no transfer lag): the stronger correction
-        self._gain_now = (
-            self.straight_descend_gain if self.phase is HybridPhase.DESCEND else self.descend_gain
+        straight = self.phase is HybridPhase.DESCEND
+        self._gain_now = self.straight_descend_gain if straight else self.descend_gain
+        after_transfer = self.phase in (HybridPhase.RISE, HybridPhase.TRANSFER)
+        self._speed_now = (
+            self.transfer_correction_speed_m_s if after_transfer else self.correction_speed_m_s
         )
 
     def _correct(self, obs: Observation, gain: float | None = None) -> None:
         """Set-point correction toward the hole axis and the goal orientation."""
         g = self.geometry
         a = self.correction_gain if gain is None else gain
-        if np.linalg.norm(obs.velocity[:2]) < self.correction_speed_m_s:
+        if np.linalg.norm(obs.velocity[:2]) < self._speed_now:
             error = g.hole_position[:2] - obs.position[:2]
             # overshot on an axis (error against the offset): the joint friction now acts the
             # other way, so the offset that moved the peg here is needed with the other sign
@@ -576,8 +597,10 @@ class HybridPolicy(Policy):
                 self.transfer_speed_m_s,
                 np.sqrt(2.0 * self.transfer_decel_m_s2 * remaining),
             )
+            previous = self.path.copy()
             self.path = _toward(self.path, above, 0.1 * speed + 1e-4)
-            self.target_position = self.path.copy()
+            path_velocity = (self.path - previous) / 0.1
+            self.target_position = self.path + self.transfer_feedforward_s * path_velocity
             self.target_rotation = g.goal.rotation.copy()
             if np.linalg.norm(self.path - above) < 1e-9:
                 self.offset_xy = lead.copy()
@@ -644,7 +667,7 @@ class HybridPolicy(Policy):
         tip position predicted ``predict_s`` ahead (the joints of the descent keep moving, so
         the friction acts the same way and the correction is nearly linear)."""
         g = self.geometry
-        if np.linalg.norm(obs.velocity[:2]) > self.correction_speed_m_s:
+        if np.linalg.norm(obs.velocity[:2]) > self._speed_now:
             return  # still on its way (after a transfer): no wind-up on a transient
         predicted = obs.position[:2] + self.predict_s * obs.velocity[:2]
         self.offset_xy = np.clip(
