@@ -48,6 +48,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from wbc.control import PD
 from wbc.errors import InvalidInput
 from wbc.fsm import State, StateMachine
 from wbc.models.trifinger import HOME_CONFIGURATION
@@ -57,6 +58,7 @@ from .controller import Gains, GraspMode, TriFingerController
 from .estimator import ObjectEstimator
 from .grasp import (
     GraspPlan,
+    face_normals_local,
     finger_directions,
     hinge_offset,
     is_elongated,
@@ -120,6 +122,12 @@ _HINGE_TABLE_M = 0.004  # cuboid L4 hinge: the tip spheres clear the table by th
 _HINGE_MAX_SWING_RAD = np.radians(65.0)  # cuboid L4 hinge: at most this swing off the table
 _HINGE_LAST_SWING_RAD = np.radians(80.0)  # cuboid L4 hinge: ... when no roll helps
 _HINGE_MAX_YAW_RAD = np.radians(100.0)  # cuboid L4 hinge: its line turned at most this much
+_NUDGE_RAD = 0.1  # cuboid L4: hung this far off the goal about its hinge: nudge it [rad]
+_NUDGES = 2  # cuboid L4: at most this many nudges per grasp
+_NUDGE_WORSE_RAD = 0.1  # cuboid L4: a nudge that leaves it this much worse is given up [rad]
+_NUDGE_SHIFT = 0.6  # cuboid L4: nudge points this far along the face (of its half sizes) [-]
+_NUDGE_CLEARANCE_M = 0.01  # cuboid L4: the nudging tip comes in from this far off the face [m]
+_NUDGE_PRESS_M = 0.002  # cuboid L4: ... and pushes along an arc this far inside it [m]
 _ROLL_RISE = 0.6  # cuboid L4 roll: the hinge's up direction (1, 0, this) in the end face [-]
 _ROLL_HEIGHT_M = 0.04  # cuboid L4 roll: the centre's height while it swings [m]
 _MAX_ROLLS = 2  # cuboid L4: at most this many rolls onto another long face
@@ -220,6 +228,9 @@ class TriFingerSystem:
         self._last_via: np.ndarray | None = None
         self._hinge_plan: GraspPlan | None = None
         self._rolls = 0
+        #: the cuboid at level 4, hung at the goal: the resting finger nudges it about the
+        #: hinge line towards the goal orientation (:meth:`_nudge`)
+        self.nudge = True
         self.tip_velocities = np.zeros((3, 3))
         self.touch = np.zeros(3)
         self.t = 0.0
@@ -864,6 +875,9 @@ class TriFingerSystem:
         self._last_touch_t = self.t
         self._held_since = None
         self._fallback_run = 0
+        self._nudge_state: dict | None = None
+        self._nudge_traj: MinJerk | None = None
+        self._nudges = 0
 
     def _update_goal(self, _ctx=None) -> None:
         est = self.estimator.estimate
@@ -874,6 +888,8 @@ class TriFingerSystem:
         if self.plan.resting:
             r = list(self.plan.resting)
             self.ctrl.set_free_targets(self.home_tips, fingers=r)
+            if self.cuboid_l4 and self.nudge:
+                self._nudge()
         f = list(self.plan.fingers)
         # held: a fingertip sensor feels it and the camera sees it between the fingertips
         # (fingertips that close on nothing touch each other)
@@ -891,6 +907,129 @@ class TriFingerSystem:
             if self._fallback_run >= _FALLBACK_TICKS:
                 self.events.append(f"{self.t:.3f} s: QP fallback in {self.state}")
                 self.fsm.fail("no QP solution while holding the object")
+
+    def _hinge_error(self) -> tuple[float, np.ndarray, np.ndarray]:
+        """Cuboid L4, two fingers: the orientation error to the goal about the line through
+        them [rad], that line's unit direction and its midpoint [m] (world)."""
+        est = self.estimator.estimate
+        f = list(self.plan.fingers)
+        d = self.tips[f[1]] - self.tips[f[0]]
+        d /= max(float(np.linalg.norm(d)), 1e-9)
+        e = pin.log3(self.goal_rotation @ est.rotation.T)
+        return float(e @ d), d, self.tips[f].mean(axis=0)
+
+    def _goal_error(self) -> float:
+        """The orientation error to the goal [rad]."""
+        est = self.estimator.estimate
+        return float(np.linalg.norm(pin.log3(self.goal_rotation @ est.rotation.T)))
+
+    def _nudge_contact(self, finger: int) -> tuple[np.ndarray, np.ndarray] | None:
+        """Cuboid L4: where the resting ``finger`` pushes the hung cuboid to turn it about
+        its hinge towards the goal orientation: of the points on the faces other than the
+        hinge's (centres and ±_NUDGE_SHIFT of their half sizes along the face) whose push
+        turns it the right way, not on a face turned down, that the finger reaches (contact
+        and pre-grasp point, the object as obstacle), the one of the largest moment per
+        newton. (tip centre (3,), outward normal (3,)) in the object frame, or None."""
+        est = self.estimator.estimate
+        half, r = self.ctrl.object_half_sizes, self.ctrl.tip_radius
+        err, d, mid = self._hinge_error()
+        hinge_axes = {int(np.argmax(np.abs(n))) for n in self.plan.normals_local}
+        reach = self._reach_fn()
+        candidates = []
+        for face, n in enumerate(face_normals_local()):
+            axis = face // 2
+            n_w = est.rotation @ n
+            if axis in hinge_axes or n_w[2] < -0.3:
+                continue  # a hinge face, or under the object
+            others = [i for i in range(3) if i != axis]
+            for a in (-1.0, 0.0, 1.0):
+                for b in (-1.0, 0.0, 1.0):
+                    p = n * half[axis]
+                    p[others[0]] += a * _NUDGE_SHIFT * half[others[0]]
+                    p[others[1]] += b * _NUDGE_SHIFT * half[others[1]]
+                    moment = float(d @ np.cross(est.position + est.rotation @ p - mid, -n_w))
+                    if moment * err > 0.0:
+                        candidates.append((abs(moment), p + r * n, n))
+        for _, tip, n in sorted(candidates, key=lambda c: -c[0]):
+            tip_w = est.position + est.rotation @ tip
+            points = np.array([tip_w, tip_w + _NUDGE_CLEARANCE_M * (est.rotation @ n)])
+            if reach is None or np.all(np.asarray(reach(finger, points)) <= 0.004):
+                return tip, n
+        return None
+
+    def _nudge(self) -> None:
+        """Cuboid L4, hung from a hinge at the goal: the orientation about the hinge line is
+        held by the contacts' friction (the fingertips roll on the faces on the way, so the
+        hinge is not where it was planned), not by the QP. If it is more than _NUDGE_RAD off
+        the goal about that line 0.5 s after its reference ended, the resting finger goes
+        over (above, then beside the face), to the face, and pushes the face point along the
+        arc that turns the cuboid about the line by the error, then backs off and goes home
+        (free fingertip motion; the grasp QP of the two does not know it). At most
+        _NUDGES times per grasp."""
+        if self._current_primitive().kind != "goal" or len(self.plan.fingers) != 2:
+            return
+        k = self.plan.resting[0]
+        est = self.estimator.estimate
+        traj = None
+        if self._nudge_state is None:
+            over = self.t - (self._ref.t0 + self._ref.duration)
+            if self._nudges >= _NUDGES or over < 0.5:
+                return
+            err, d, mid = self._hinge_error()
+            if abs(err) < _NUDGE_RAD:
+                return
+            self._nudges += 1
+            contact = self._nudge_contact(k)
+            if contact is None:
+                self.events.append(f"{self.t:.3f} s: no reachable nudge contact")
+                self._nudges = _NUDGES
+                return
+            tip, n = contact
+            tip_w = est.position + est.rotation @ tip
+            n_w = est.rotation @ n
+            pre = tip_w + _NUDGE_CLEARANCE_M * n_w
+            top = est.position[2] + float(np.abs(est.rotation[2]) @ self.ctrl.object_half_sizes)
+            above = np.r_[pre[:2], max(pre[2], top + _ABOVE_M)]
+            # the face point turned about the hinge line by the error (a little inside it)
+            turned = mid + pin.exp3(d * err) @ (tip_w - _NUDGE_PRESS_M * n_w - mid)
+            speed = self.gains.tip_speed_mps
+            self._nudge_state = {
+                "legs": [(above, speed), (pre, speed), (tip_w, 0.05), (turned, 0.02)],
+                "leg": -1,
+                "best": self._goal_error(),
+                "normal": n,
+                "retract": False,
+            }
+            self.ctrl.tip_tasks[k].controller = PD(self.gains.tip_kp, self.gains.tip_kd, dim=3)
+            self.events.append(f"{self.t:.3f} s: nudge {np.degrees(err):.0f} deg")
+        state = self._nudge_state
+        traj = self._nudge_traj
+        err = self._goal_error()
+        state["best"] = min(state["best"], err)
+        if not state["retract"] and err > state["best"] + _NUDGE_WORSE_RAD:
+            # the push turned (or slid) it further off: off the face, home, no more nudges
+            state["retract"], state["leg"] = True, len(state["legs"])
+            away = self.tips[k] + _NUDGE_CLEARANCE_M * (est.rotation @ state["normal"])
+            state["legs"].append((away, 0.1))
+            self._nudge_traj = traj = MinJerk.with_speed(self.tips[k], away, self.t, 0.1, 0.2)
+            self._nudges = _NUDGES
+            self.events.append(f"{self.t:.3f} s: nudge given up")
+        if state["leg"] < 0 or traj.done(self.t):
+            state["leg"] += 1
+            if state["retract"] and state["leg"] >= len(state["legs"]):
+                self._nudge_state = None  # off the face: home (the resting finger's target)
+                g = self.gains
+                self.ctrl.tip_tasks[k].controller = PD(g.hold_kp, g.hold_kd, dim=3)
+                return
+            if state["leg"] >= len(state["legs"]):
+                state["leg"] = len(state["legs"]) - 1  # done: it stays there, a stop
+            end, speed = state["legs"][state["leg"]]
+            start = self.tips[k] if state["leg"] == 0 else traj.end
+            self._nudge_traj = traj = MinJerk.with_speed(start, end, self.t, speed, 0.2)
+        p, v, a = traj(self.t)
+        targets, vel, acc = self.home_tips.copy(), np.zeros((3, 3)), np.zeros((3, 3))
+        targets[k], vel[k], acc[k] = p, v, a
+        self.ctrl.set_free_targets(targets, vel, acc, fingers=[k])
 
     def _primitive_done(self, _ctx=None) -> bool:
         # a placed primitive (flip or yaw step) ends as soon as the object is within
