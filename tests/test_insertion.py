@@ -188,6 +188,19 @@ def test_bad_inputs_name_the_choices(system, geometry):
         make_policy("hybrid", geometry, tilt_damping=-2.0)
 
 
+def test_a_system_with_another_command_period_is_refused():
+    """The policies turn speeds into per-step distances with their 10 Hz period: an episode or
+    a reset on a 20 Hz system is refused before anything moves."""
+    fast = InsertionSystem(1.0, seed=0, policy_period_s=0.05)
+    geometry = HoleGeometry.of(fast)
+    q_before = fast.plant.data.qpos.copy()
+    with pytest.raises(InvalidInput, match=r"'hybrid' is written for a 0.1 s .* every 0.05 s"):
+        run_episode(fast, make_policy("hybrid", geometry), time_limit_s=0.2)
+    with pytest.raises(InvalidInput, match=r"'reset' is written for a 0.1 s .* every 0.05 s"):
+        run_reset(fast)
+    np.testing.assert_array_equal(fast.plant.data.qpos, q_before)
+
+
 def _observation(geometry: HoleGeometry, offset_m, t: float = 1.0) -> Observation:
     """A synthetic observation at rest: the tip at ``hole entrance + offset_m``, aligned."""
     position = geometry.hole_position + np.asarray(offset_m, dtype=float)

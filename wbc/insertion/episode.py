@@ -101,6 +101,16 @@ class EpisodeResult:
     trace: dict[str, list] = field(default_factory=dict)
 
 
+def _check_period(system: InsertionSystem, policy: Policy) -> None:
+    """Refuse a system whose command period is not the one the policy is written for."""
+    if abs(system.policy_period_s - policy.period_s) > 1e-12:
+        raise InvalidInput(
+            f"policy {policy.name!r} is written for a {policy.period_s} s command period, the "
+            f"system steps every {system.policy_period_s} s: build the InsertionSystem with "
+            f"policy_period_s={policy.period_s}"
+        )
+
+
 def run_episode(
     system: InsertionSystem,
     policy: Policy,
@@ -119,6 +129,7 @@ def run_episode(
     ``tick_stiffness_z``) too. ``on_tick()`` is called after every tick (e.g. a video
     recorder's ``capture``).
     """
+    _check_period(system, policy)
     obs = system.reset_to_tip(*start) if start is not None else system.reset()
     policy.reset(obs)
     log: dict[str, list] = {"t": [], "force_z": [], "stiffness_z": [], "depth_mm": [], "phase": []}
@@ -181,6 +192,7 @@ def run_reset(
     geometry = HoleGeometry.of(system)
     home = home_pose(system) if home is None else home
     policy = ResetPolicy(geometry, home, min_height_m=min_height_m)
+    _check_period(system, policy)
     t0 = system.time
     obs = system.observe()
     policy.reset(obs)

@@ -46,11 +46,15 @@ __all__ = [
     "HybridPhase",
     "ResetPolicy",
     "POLICIES",
+    "POLICY_PERIOD_S",
     "make_policy",
     "require_finite",
 ]
 
 ROTATION_STIFFNESS = 50.0  # [N·m/rad]
+#: the command period [s] the policies are written for (10 Hz): their speeds become
+#: distances per step with it, so a system with another ``policy_period_s`` is refused
+POLICY_PERIOD_S = 0.1
 PID_INTEGRAL_GAIN = INTEGRAL_GAIN_MAX.copy()  # 10 N/(m·s), 5 N·m/(rad·s)
 
 
@@ -97,6 +101,7 @@ class Policy(ABC):
     """Base: ``reset(obs)`` at the episode start, ``__call__(obs) -> Command`` every 100 ms."""
 
     name = "policy"
+    period_s = POLICY_PERIOD_S  #: the command period [s] the policy is written for
 
     def __init__(self, geometry: HoleGeometry):
         self.geometry = geometry
@@ -435,7 +440,7 @@ class HybridPolicy(Policy):
                 f"{insert_rotation_stiffness!r}"
             )
         self.clear_height_m = float(clear_height_m)
-        self.transfer_step_m = float(transfer_speed_m_s) * 0.1
+        self.transfer_step_m = float(transfer_speed_m_s) * POLICY_PERIOD_S
         self.transfer_speed_m_s = float(transfer_speed_m_s)
         self.transfer_decel_m_s2 = float(transfer_decel_m_s2)
         self.transfer_lead_m = float(transfer_lead_m)
@@ -598,8 +603,8 @@ class HybridPolicy(Policy):
                 np.sqrt(2.0 * self.transfer_decel_m_s2 * remaining),
             )
             previous = self.path.copy()
-            self.path = _toward(self.path, above, 0.1 * speed + 1e-4)
-            path_velocity = (self.path - previous) / 0.1
+            self.path = _toward(self.path, above, POLICY_PERIOD_S * speed + 1e-4)
+            path_velocity = (self.path - previous) / POLICY_PERIOD_S
             self.target_position = self.path + self.transfer_feedforward_s * path_velocity
             self.target_rotation = g.goal.rotation.copy()
             if np.linalg.norm(self.path - above) < 1e-9:
@@ -639,11 +644,14 @@ class HybridPolicy(Policy):
             self.contact_speed_m_s,
             self.descend_speed_m_s,
         )
-        z = self.target_position[2] - 0.1 * float(speed)
+        z = self.target_position[2] - POLICY_PERIOD_S * float(speed)
         if height < self.slow_height_m:  # a landing on the rim pushes with at most K lead
             z = max(z, obs.position[2] - self.max_lead_m)
         # the gate looks one step ahead (at 40 mm/s the tip moves 4 mm per step)
-        if not self.released and height + 0.1 * min(obs.velocity[2], 0.0) < self.hold_height_m:
+        if (
+            not self.released
+            and height + POLICY_PERIOD_S * min(obs.velocity[2], 0.0) < self.hold_height_m
+        ):
             predicted = obs.position[:2] + self.gate_predict_s * obs.velocity[:2]
             lateral = np.max(np.abs(predicted - g.hole_position[:2]))
             tilt = np.linalg.norm(pin.log3(g.goal.rotation @ obs.rotation.T))
@@ -755,7 +763,7 @@ class ResetPolicy(Policy):
             )
         self.home = home.copy()
         self.min_z = geometry.surface_z + float(min_height_m)
-        self.step_m = float(speed_m_s) * 0.1
+        self.step_m = float(speed_m_s) * POLICY_PERIOD_S
         self.max_rotation_step_rad = 0.05
         self.inside_stiffness = float(inside_stiffness)
         self.tolerance_m = float(tolerance_m)
