@@ -37,6 +37,21 @@ away from it); if no pair of fingers reaches both, it is first carried to an int
 point on the table (within 8 cm of the centre, least detour first) that a pair reaches from
 here, 2 cm past it too, and from which a pair reaches the goal; put down there, grasped again.
 
+The cuboid at level 4 (everything gated on ``cuboid_l4``): two fingers hang it from a hinge
+(:func:`~wbc.trifinger.grasp.hinge_offset`: the contacts offset along the goal's up direction,
+so that it hangs from the line through them in the goal orientation; the QP has no moment
+about that line, :attr:`TriFingerController.hinge_free`), on a pair of faces vertical where it
+lies, the line within 53 deg of level at the goal and turned at most 100 deg, the swing as it
+comes off the table at most 65 deg; the fingers carry it to the goal and turn the line there.
+If no such hinge is reachable, a regrasp first: rolled 90 deg about its long axis (hung from
+its end faces, offset towards the face that should come up: it swings over as it comes off
+the table) and / or turned about the vertical, put down 2 mm above the table, to a face-up
+orientation that has one; if no roll helps, a hinge with up to 80 deg of swing; else carried
+to the goal at the best yaw. Held at the goal, the angle about the hinge line is set by the
+contacts' friction (the fingertips roll on the faces on the way: the hinge is not quite where
+it was planned); more than 0.1 rad off there, the resting finger nudges it along the arc
+about the line and stays as a stop (given up if the error grows).
+
 Timeouts of every state, a dropped object (the fingertip sensors lose the object for
 ``drop_time_s``) or a lost grasp go back to Reset, which re-plans from the object's pose; so
 does, for the cuboid, a QP with no solution (any tick in Into, _FALLBACK_TICKS in a row while

@@ -7,6 +7,10 @@ faces the axis passes through are covered (the fingers there form the rotation a
 third finger takes one of the remaining faces.
 
 Cuboid (two fingers): the two opposite long vertical faces are covered; the third finger rests.
+At level 4 (:func:`plan_hinge_grasp`) the two fingers go on any pair of opposite faces (the
+end faces for a turn about the long axis), the contacts offset from the face centres by
+:func:`hinge_offset` so that the cuboid hangs from the line through them in the wanted
+orientation.
 
 Fingers are matched to faces by the smallest total misalignment between a face's outward normal
 and the direction from the object towards the finger's side of the arena (all permutations are
