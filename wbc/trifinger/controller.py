@@ -249,7 +249,14 @@ class TriFingerController:
             ``"proxsuite"`` for a cube and ``"daqp"`` for an elongated object (a cuboid): the
             two-finger grasp QP stops proxsuite at its iteration limit on every tick of Goal
             (warm, then again cold) before the daqp backup solves it, 9-17 ms per tick
-            instead of ~0.3 ms.
+            instead of ~0.3 ms. Why (cuboid L1 goal 0, QPs caught with proxsuite forced):
+            in Goal only the 1e-4 regulariser fixes the two grasping fingers' joint
+            accelerations while the object-wrench task weighs the forces at ~2.5e8, so the
+            Hessian's condition number is ~1e13 (the cube's: ~2e9). proxsuite's dual
+            residual then stalls at ~5e-3 (1e-10 of |g|, above the 1e-5 it must reach),
+            with daqp's objective to 3e-11; looser ``eps_rel`` is either as slow (1e-8: 313
+            iterations) or 0.1 N off (1e-7). The active-set daqp solves the small dense QP
+            exactly.
 
     Use: each tick set the references with :meth:`set_free_targets` (no contact) or
     :meth:`set_grasp_references` (after :meth:`grasp`), then :meth:`solve`.
