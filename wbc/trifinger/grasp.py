@@ -160,6 +160,15 @@ def _best_assignment_turned(
     return best
 
 
+def _check_reach_at_goal(reach, reach_at_goal, goal_position) -> None:
+    """``reach_at_goal`` checks contacts at the goal: it needs ``reach`` and ``goal_position``."""
+    if reach_at_goal is not None and (reach is None or goal_position is None):
+        raise InvalidInput(
+            "reach_at_goal needs reach and goal_position, got "
+            f"reach={reach!r}, goal_position={goal_position!r}"
+        )
+
+
 def plan_grasp(
     half_sizes: np.ndarray,
     position: np.ndarray,
@@ -241,11 +250,7 @@ def plan_grasp(
             f"hinge_height must be in [0, {_MAX_SHIFT}] (a fraction of the face's half height), "
             f"got {hinge_height!r}"
         )
-    if reach_at_goal is not None and (reach is None or goal_position is None):
-        raise InvalidInput(
-            "reach_at_goal needs reach and goal_position, got "
-            f"reach={reach!r}, goal_position={goal_position!r}"
-        )
+    _check_reach_at_goal(reach, reach_at_goal, goal_position)
     position = np.asarray(position, dtype=float)
     normals = face_normals_local()
     normals_w = normals @ rotation.T
@@ -437,11 +442,7 @@ def plan_hinge_grasp(
             f"offset_local must be a 3-vector [m] within the faces' half sizes "
             f"{np.delete(half, axis)!r}, got {offset_local!r}"
         )
-    if reach_at_goal is not None and (reach is None or goal_position is None):
-        raise InvalidInput(
-            "reach_at_goal needs reach and goal_position, got "
-            f"reach={reach!r}, goal_position={goal_position!r}"
-        )
+    _check_reach_at_goal(reach, reach_at_goal, goal_position)
     position = np.asarray(position, dtype=float)
     rotation = np.asarray(rotation, dtype=float)
     normals = face_normals_local()[[2 * axis, 2 * axis + 1]]
