@@ -37,20 +37,13 @@ away from it); if no pair of fingers reaches both, it is first carried to an int
 point on the table (within 8 cm of the centre, least detour first) that a pair reaches from
 here, 2 cm past it too, and from which a pair reaches the goal; put down there, grasped again.
 
-The cuboid at level 4 (everything gated on ``cuboid_l4``): two fingers hang it from a hinge
-(:func:`~wbc.trifinger.grasp.hinge_offset`: the contacts offset along the goal's up direction,
-so that it hangs from the line through them in the goal orientation; the QP has no moment
-about that line, :attr:`TriFingerController.hinge_free`), on a pair of faces vertical where it
-lies, the line within 53 deg of level at the goal and turned at most 100 deg, the swing as it
-comes off the table at most 65 deg; the fingers carry it to the goal and turn the line there.
-If no such hinge is reachable, a regrasp first: rolled 90 deg about its long axis (hung from
-its end faces, offset towards the face that should come up: it swings over as it comes off
-the table) and / or turned about the vertical, put down 2 mm above the table, to a face-up
-orientation that has one; if no roll helps, a hinge with up to 80 deg of swing; else carried
-to the goal at the best yaw. Held at the goal, the angle about the hinge line is set by the
-contacts' friction (the fingertips roll on the faces on the way: the hinge is not quite where
-it was planned); more than 0.1 rad off there, the resting finger nudges it along the arc
-about the line and stays as a stop (given up if the error grows).
+The cuboid at level 4 (everything gated on ``cuboid_l4``; the geometry in
+:mod:`wbc.trifinger.hinge`): two fingers hang it from a hinge that leaves it in the goal
+orientation and carry it to the goal; if no hinge is reachable where it lies, a regrasp first
+rolls it onto another long face and / or turns it about the vertical (put down 2 mm above the
+table); if no roll helps, a hinge with up to 80 deg of swing; else it is carried to the goal at
+the best yaw. Held at the goal more than 0.1 rad off about the hinge line, the resting finger
+nudges it.
 
 Timeouts of every state, a dropped object (the fingertip sensors lose the object for
 ``drop_time_s``) or a lost grasp go back to Reset, which re-plans from the object's pose; so
@@ -73,12 +66,24 @@ from .controller import Gains, GraspMode, TriFingerController
 from .estimator import ObjectEstimator
 from .grasp import (
     GraspPlan,
-    face_normals_local,
     finger_directions,
-    hinge_offset,
     is_elongated,
     plan_grasp,
     plan_hinge_grasp,
+)
+from .hinge import (
+    HINGE_LAST_SWING_RAD,
+    HINGE_MAX_SWING_RAD,
+    MAX_ROLLS,
+    NUDGE_CLEARANCE_M,
+    NUDGE_RAD,
+    NUDGES,
+    ROLL_HEIGHT_M,
+    Nudge,
+    hinge_error,
+    hinge_options,
+    nudge_candidates,
+    roll_options,
 )
 from .primitives import (
     MinJerk,
@@ -86,6 +91,7 @@ from .primitives import (
     Primitive,
     decompose_rotation,
     face_up_rotations,
+    level_rotation,
     regrasp_rotation,
     rotation_angles,
 )
@@ -130,35 +136,6 @@ _VIA_MARGIN_M = 0.02  # cuboid: the contacts reachable this much beyond the move
 _FACING_COS = 0.0  # cuboid: a face turned further from a finger is out of its reach [-]
 _FALLBACK_TICKS = 10  # cuboid: this many fallback ticks in a row while held: back to Reset
 _VIA_DONE_M = 0.02  # cuboid: the object this close to the last intermediate: no second carry [m]
-_HINGE_FACE_SIN = 0.3  # cuboid L4 hinge: its faces this close to vertical where it lies [-]
-_HINGE_TILT_SIN = 0.8  # cuboid L4 hinge: the line through it this close to level at the goal [-]
-_HINGE_MIN_SHARE = 0.3  # cuboid L4 hinge: the goal's up direction this far off the line [-]
-_HINGE_TABLE_M = 0.004  # cuboid L4 hinge: the tip spheres clear the table by this [m]
-_HINGE_MAX_SWING_RAD = np.radians(65.0)  # cuboid L4 hinge: at most this swing off the table
-_HINGE_LAST_SWING_RAD = np.radians(80.0)  # cuboid L4 hinge: ... when no roll helps
-_HINGE_MAX_YAW_RAD = np.radians(100.0)  # cuboid L4 hinge: its line turned at most this much
-_NUDGE_RAD = 0.1  # cuboid L4: hung this far off the goal about its hinge: nudge it [rad]
-_NUDGES = 2  # cuboid L4: at most this many nudges per grasp
-_NUDGE_WORSE_RAD = 0.1  # cuboid L4: a nudge that leaves it this much worse is given up [rad]
-_NUDGE_SHIFT = 0.6  # cuboid L4: nudge points this far along the face (of its half sizes) [-]
-_NUDGE_CLEARANCE_M = 0.01  # cuboid L4: the nudging tip comes in from this far off the face [m]
-_NUDGE_PRESS_M = 0.002  # cuboid L4: ... and pushes along an arc this far inside it [m]
-_ROLL_RISE = 0.6  # cuboid L4 roll: the hinge's up direction (1, 0, this) in the end face [-]
-_ROLL_HEIGHT_M = 0.04  # cuboid L4 roll: the centre's height while it swings [m]
-_MAX_ROLLS = 2  # cuboid L4: at most this many rolls onto another long face
-
-
-def level_rotation(rotation: np.ndarray) -> np.ndarray:
-    """The face-up orientation (3, 3) nearest to ``rotation``: its most vertical axis turned
-    onto the world z axis by the smallest rotation."""
-    k = int(np.argmax(np.abs(rotation[2])))
-    axis = rotation[:, k] * np.sign(rotation[2, k])
-    tilt = np.cross(axis, [0.0, 0.0, 1.0])
-    s = float(np.linalg.norm(tilt))
-    if s < 1e-12:
-        return rotation.copy()
-    angle = float(np.arctan2(s, axis[2]))
-    return pin.exp3(tilt / s * angle) @ rotation
 
 
 def _quat_to_rotation(q: np.ndarray) -> np.ndarray:
@@ -315,35 +292,7 @@ class TriFingerSystem:
         est = self.estimator.estimate
         self._hinge_plan = None
         if self.cuboid_l4:
-            self._hinge_plan = self._cuboid_hinge()
-            if self._hinge_plan is not None:
-                self.primitives = [
-                    Primitive("goal", self.goal.position, self.goal_rotation, None, False)
-                ]
-                return
-            roll = self._cuboid_roll() if self._rolls < _MAX_ROLLS else None
-            if roll is None:
-                # no roll helps (the goal stands it on an end): a hinge with a larger swing
-                self._hinge_plan = self._cuboid_hinge(_HINGE_LAST_SWING_RAD)
-                if self._hinge_plan is not None:
-                    self.primitives = [
-                        Primitive("goal", self.goal.position, self.goal_rotation, None, False)
-                    ]
-                    return
-            else:
-                # no hinge from this face: roll it onto the long face that has one (hung
-                # from its end faces, it swings over as it comes off the table), put it down
-                self._hinge_plan, rolled = roll
-                self.primitives = [
-                    Primitive("turn", np.r_[np.nan, np.nan, _ROLL_HEIGHT_M], rolled, None, True)
-                ]
-                return
-            rotation = self._best_yaw(est.rotation)
-            self.primitives = [Primitive("goal", self.goal.position, rotation, None, False)]
-            via = self._cuboid_via()
-            if via is not None:
-                self.primitives.insert(0, Primitive("carry", via, est.rotation, None, True))
-                self._last_via = via
+            self._cuboid_l4_primitives()
             return
         if self.level == 4 and self.rotation_strategy == "decompose":
             half = self.ctrl.object_half_sizes
@@ -395,6 +344,41 @@ class TriFingerSystem:
                 self.primitives.insert(0, Primitive("carry", via, est.rotation, None, True))
                 self._last_via = via
 
+    def _cuboid_l4_primitives(self) -> None:
+        """The cuboid at level 4: the goal hinge where it lies, else a roll first, else a
+        hinge with a larger swing, else carried to the goal at the best yaw."""
+        est = self.estimator.estimate
+        self._hinge_plan = self._cuboid_hinge()
+        if self._hinge_plan is not None:
+            self.primitives = [
+                Primitive("goal", self.goal.position, self.goal_rotation, None, False)
+            ]
+            return
+        roll = self._cuboid_roll() if self._rolls < MAX_ROLLS else None
+        if roll is None:
+            # no roll helps (the goal stands it on an end): a hinge with a larger swing
+            self._hinge_plan = self._cuboid_hinge(HINGE_LAST_SWING_RAD)
+            if self._hinge_plan is not None:
+                self.primitives = [
+                    Primitive("goal", self.goal.position, self.goal_rotation, None, False)
+                ]
+                return
+        else:
+            # no hinge from this face: roll it onto the long face that has one (hung
+            # from its end faces, it swings over as it comes off the table), put it down
+            self._hinge_plan, rolled = roll
+            self.primitives = [
+                Primitive("turn", np.r_[np.nan, np.nan, ROLL_HEIGHT_M], rolled, None, True)
+            ]
+            return
+        rotation = self._best_yaw(est.rotation)
+        self.primitives = [Primitive("goal", self.goal.position, rotation, None, False)]
+        via = self._cuboid_via()
+        if via is not None:
+            self.primitives.insert(0, Primitive("carry", via, est.rotation, None, True))
+            self._last_via = via
+        return
+
     def _best_yaw(self, rotation: np.ndarray) -> np.ndarray:
         """``rotation`` turned about the vertical to be nearest to the goal orientation (the
         yaw at most 90 deg: the two-finger grasp turns no further)."""
@@ -404,34 +388,20 @@ class TriFingerSystem:
         return turned[int(np.argmin(rotation_angles(self.goal_rotation, turned)))]
 
     def _hinge_options(
-        self, rotation: np.ndarray, position: np.ndarray, max_swing: float = _HINGE_MAX_SWING_RAD
+        self, rotation: np.ndarray, position: np.ndarray, max_swing: float = HINGE_MAX_SWING_RAD
     ) -> list[tuple[float, int, np.ndarray]]:
-        """The goal hinges (:func:`hinge_offset`) of the cuboid resting at ``rotation``,
-        ``position`` [m]: on a pair of faces vertical there, the line through the contacts
-        within asin(_HINGE_TILT_SIN) of level at the goal and turned by at most
-        _HINGE_MAX_YAW_RAD about the vertical on the way, the contacts high enough for the
-        tips to clear the table, the swing as it comes off the table at most
-        ``max_swing`` [rad]. Each as (score, axis, offset (3,) [m]): swing + line yaw
-        [rad] / 2, lowest first."""
-        half, r = self.ctrl.object_half_sizes, self.ctrl.tip_radius
-        goal = self.goal_rotation
-        up_goal = goal.T @ np.array([0.0, 0.0, 1.0])
-        out = []
-        for axis in range(3):
-            if abs(rotation[2, axis]) > _HINGE_FACE_SIN or abs(goal[2, axis]) > _HINGE_TILT_SIN:
-                continue  # top / bottom faces where it lies; one finger under the other at the goal
-            offset, share = hinge_offset(half, axis, up_goal)
-            rise = float(rotation[2] @ offset)
-            if share < _HINGE_MIN_SHARE or position[2] + rise < r + _HINGE_TABLE_M:
-                continue  # no offset hangs it so, or the tips would hit the table
-            swing = float(np.arccos(np.clip(rise / np.linalg.norm(offset), -1.0, 1.0)))
-            d0, d1 = rotation[:2, axis], goal[:2, axis]
-            yaw = abs(float(np.arctan2(d0[0] * d1[1] - d0[1] * d1[0], d0 @ d1)))
-            if swing <= max_swing and yaw <= _HINGE_MAX_YAW_RAD:
-                out.append((swing + 0.5 * yaw, axis, offset))
-        return sorted(out, key=lambda o: o[0])
+        """:func:`~wbc.trifinger.hinge.hinge_options` of the cuboid resting at ``rotation``,
+        ``position`` [m], for this goal."""
+        return hinge_options(
+            self.ctrl.object_half_sizes,
+            self.ctrl.tip_radius,
+            rotation,
+            position,
+            self.goal_rotation,
+            max_swing,
+        )
 
-    def _cuboid_hinge(self, max_swing: float = _HINGE_MAX_SWING_RAD) -> GraspPlan | None:
+    def _cuboid_hinge(self, max_swing: float = HINGE_MAX_SWING_RAD) -> GraspPlan | None:
         """The cuboid at level 4: the first of :meth:`_hinge_options` (swing at most
         ``max_swing`` [rad]) where it lies that both fingers reach, here and at the goal
         pose. None if there is none."""
@@ -455,40 +425,17 @@ class TriFingerSystem:
         return None
 
     def _cuboid_roll(self) -> tuple[GraspPlan, np.ndarray] | None:
-        """The cuboid at level 4 with no goal hinge where it lies: a regrasp that sets it
-        down in a face-up orientation from which there is one (:meth:`_hinge_options`):
-        rolled about its long axis onto the next long face (90 deg either way; hung from its
-        end faces, offset towards the face that comes up and ``_ROLL_RISE`` up so that the
-        tips clear the table: it swings over as it comes off the table) or not, and turned
-        about the vertical by at most 90 deg (the line through the end faces turned by the
-        fingers). The (plan, orientation to set it down in) of the lowest hinge score +
-        roll / 4 + yaw / 2 [rad] that both fingers reach; None if there is none."""
+        """The cuboid at level 4 with no goal hinge where it lies: the first regrasp of
+        :func:`~wbc.trifinger.hinge.roll_options` that both fingers reach (hung from its end
+        faces). (plan, orientation to set it down in), or None if there is none."""
         est = self.estimator.estimate
         half = self.ctrl.object_half_sizes
         long = int(np.argmax(half))
-        if abs(est.rotation[2, long]) > _HINGE_FACE_SIN:
-            return None  # on an end face
-        z = np.array([0.0, 0.0, 1.0])
-        up_now = est.rotation.T @ z
-        options = []
-        for sign in (1.0, -1.0, 0.0):
-            rolled = level_rotation(
-                pin.exp3(est.rotation[:, long] * sign * np.pi / 2) @ est.rotation
-            )
-            k = int(np.argmax(np.abs(rolled[2])))
-            side = np.zeros(3)
-            side[k] = np.sign(rolled[2, k])  # the body axis that comes up
-            offset, _ = hinge_offset(half, long, side + (_ROLL_RISE if sign else 1.0) * up_now)
-            for yaw in np.radians(np.arange(-90.0, 90.1, 15.0)):
-                if sign == 0.0 and yaw == 0.0:
-                    continue  # no turn: not a regrasp
-                end = pin.exp3(z * yaw) @ rolled
-                hinges = self._hinge_options(end, est.position)
-                if hinges:
-                    score = hinges[0][0] + 0.25 * abs(sign) * np.pi / 2 + 0.5 * abs(yaw)
-                    options.append((score, offset, end))
+        options = roll_options(
+            half, self.ctrl.tip_radius, est.rotation, est.position, self.goal_rotation
+        )
         reach = self._reach_now
-        for _, offset, end in sorted(options, key=lambda o: o[0]):
+        for _, offset, end in options:
             plan = plan_hinge_grasp(
                 half,
                 est.position,
@@ -890,8 +837,7 @@ class TriFingerSystem:
         self._last_touch_t = self.t
         self._held_since = None
         self._fallback_run = 0
-        self._nudge_state: dict | None = None
-        self._nudge_traj: MinJerk | None = None
+        self._nudge: Nudge | None = None
         self._nudges = 0
 
     def _update_goal(self, _ctx=None) -> None:
@@ -904,7 +850,7 @@ class TriFingerSystem:
             r = list(self.plan.resting)
             self.ctrl.set_free_targets(self.home_tips, fingers=r)
             if self.cuboid_l4 and self.nudge:
-                self._nudge()
+                self._update_nudge()
         f = list(self.plan.fingers)
         # held: a fingertip sensor feels it and the camera sees it between the fingertips
         # (fingertips that close on nothing touch each other)
@@ -924,14 +870,10 @@ class TriFingerSystem:
                 self.fsm.fail("no QP solution while holding the object")
 
     def _hinge_error(self) -> tuple[float, np.ndarray, np.ndarray]:
-        """Cuboid L4, two fingers: the orientation error to the goal about the line through
-        them [rad], that line's unit direction and its midpoint [m] (world)."""
-        est = self.estimator.estimate
-        f = list(self.plan.fingers)
-        d = self.tips[f[1]] - self.tips[f[0]]
-        d /= max(float(np.linalg.norm(d)), 1e-9)
-        e = pin.log3(self.goal_rotation @ est.rotation.T)
-        return float(e @ d), d, self.tips[f].mean(axis=0)
+        """Cuboid L4, two fingers: :func:`~wbc.trifinger.hinge.hinge_error` of the estimate."""
+        return hinge_error(
+            self.tips[list(self.plan.fingers)], self.estimator.estimate.rotation, self.goal_rotation
+        )
 
     def _goal_error(self) -> float:
         """The orientation error to the goal [rad]."""
@@ -939,109 +881,79 @@ class TriFingerSystem:
         return float(np.linalg.norm(pin.log3(self.goal_rotation @ est.rotation.T)))
 
     def _nudge_contact(self, finger: int) -> tuple[np.ndarray, np.ndarray] | None:
-        """Cuboid L4: where the resting ``finger`` pushes the hung cuboid to turn it about
-        its hinge towards the goal orientation: of the points on the faces other than the
-        hinge's (centres and ±_NUDGE_SHIFT of their half sizes along the face) whose push
-        turns it the right way, not on a face turned down, that the finger reaches (contact
-        and pre-grasp point, the object as obstacle), the one of the largest moment per
-        newton. (tip centre (3,), outward normal (3,)) in the object frame, or None."""
+        """Cuboid L4: the first of :func:`~wbc.trifinger.hinge.nudge_candidates` that the
+        resting ``finger`` reaches (contact and pre-push point, the object as obstacle):
+        (tip centre (3,), outward normal (3,)) in the object frame, or None."""
         est = self.estimator.estimate
-        half, r = self.ctrl.object_half_sizes, self.ctrl.tip_radius
         err, d, mid = self._hinge_error()
-        hinge_axes = {int(np.argmax(np.abs(n))) for n in self.plan.normals_local}
+        candidates = nudge_candidates(
+            self.ctrl.object_half_sizes,
+            self.ctrl.tip_radius,
+            est.position,
+            est.rotation,
+            self.plan.normals_local,
+            err,
+            d,
+            mid,
+        )
         reach = self._reach_fn()
-        candidates = []
-        for face, n in enumerate(face_normals_local()):
-            axis = face // 2
-            n_w = est.rotation @ n
-            if axis in hinge_axes or n_w[2] < -0.3:
-                continue  # a hinge face, or under the object
-            others = [i for i in range(3) if i != axis]
-            for a in (-1.0, 0.0, 1.0):
-                for b in (-1.0, 0.0, 1.0):
-                    p = n * half[axis]
-                    p[others[0]] += a * _NUDGE_SHIFT * half[others[0]]
-                    p[others[1]] += b * _NUDGE_SHIFT * half[others[1]]
-                    moment = float(d @ np.cross(est.position + est.rotation @ p - mid, -n_w))
-                    if moment * err > 0.0:
-                        candidates.append((abs(moment), p + r * n, n))
-        for _, tip, n in sorted(candidates, key=lambda c: -c[0]):
+        for tip, n in candidates:
             tip_w = est.position + est.rotation @ tip
-            points = np.array([tip_w, tip_w + _NUDGE_CLEARANCE_M * (est.rotation @ n)])
+            points = np.array([tip_w, tip_w + NUDGE_CLEARANCE_M * (est.rotation @ n)])
             if reach is None or np.all(np.asarray(reach(finger, points)) <= 0.004):
                 return tip, n
         return None
 
-    def _nudge(self) -> None:
-        """Cuboid L4, hung from a hinge at the goal: the orientation about the hinge line is
-        held by the contacts' friction (the fingertips roll on the faces on the way, so the
-        hinge is not where it was planned), not by the QP. If it is more than _NUDGE_RAD off
-        the goal about that line 0.5 s after its reference ended, the resting finger goes
-        over (above, then beside the face), to the face, and pushes the face point along the
-        arc that turns the cuboid about the line by the error, then backs off and goes home
-        (free fingertip motion; the grasp QP of the two does not know it). At most
-        _NUDGES times per grasp."""
+    def _update_nudge(self) -> None:
+        """Cuboid L4, hung from a hinge at the goal: if it is more than NUDGE_RAD off the
+        goal about the hinge line 0.5 s after its reference ended, the resting finger nudges
+        it (:class:`~wbc.trifinger.hinge.Nudge`; free fingertip motion, the grasp QP of the
+        two does not know it), then goes home if the nudge was given up. At most NUDGES
+        times per grasp."""
         if self._current_primitive().kind != "goal" or len(self.plan.fingers) != 2:
             return
         k = self.plan.resting[0]
         est = self.estimator.estimate
-        traj = None
-        if self._nudge_state is None:
+        if self._nudge is None:
             over = self.t - (self._ref.t0 + self._ref.duration)
-            if self._nudges >= _NUDGES or over < 0.5:
+            if self._nudges >= NUDGES or over < 0.5:
                 return
-            err, d, mid = self._hinge_error()
-            if abs(err) < _NUDGE_RAD:
+            hinge = self._hinge_error()
+            err = hinge[0]
+            if abs(err) < NUDGE_RAD:
                 return
             self._nudges += 1
             contact = self._nudge_contact(k)
             if contact is None:
                 self.events.append(f"{self.t:.3f} s: no reachable nudge contact")
-                self._nudges = _NUDGES
+                self._nudges = NUDGES
                 return
             tip, n = contact
-            tip_w = est.position + est.rotation @ tip
-            n_w = est.rotation @ n
-            pre = tip_w + _NUDGE_CLEARANCE_M * n_w
-            top = est.position[2] + float(np.abs(est.rotation[2]) @ self.ctrl.object_half_sizes)
-            above = np.r_[pre[:2], max(pre[2], top + _ABOVE_M)]
-            # the face point turned about the hinge line by the error (a little inside it)
-            turned = mid + pin.exp3(d * err) @ (tip_w - _NUDGE_PRESS_M * n_w - mid)
-            speed = self.gains.tip_speed_mps
-            self._nudge_state = {
-                "legs": [(above, speed), (pre, speed), (tip_w, 0.05), (turned, 0.02)],
-                "leg": -1,
-                "best": self._goal_error(),
-                "normal": n,
-                "retract": False,
-            }
+            self._nudge = Nudge.plan(
+                tip,
+                n,
+                est.position,
+                est.rotation,
+                self.ctrl.object_half_sizes,
+                hinge,
+                self.gains.tip_speed_mps,
+                self._goal_error(),
+                _ABOVE_M,
+            )
             self.ctrl.tip_tasks[k].controller = PD(self.gains.tip_kp, self.gains.tip_kd, dim=3)
             self.events.append(f"{self.t:.3f} s: nudge {np.degrees(err):.0f} deg")
-        state = self._nudge_state
-        traj = self._nudge_traj
-        err = self._goal_error()
-        state["best"] = min(state["best"], err)
-        if not state["retract"] and err > state["best"] + _NUDGE_WORSE_RAD:
-            # the push turned (or slid) it further off: off the face, home, no more nudges
-            state["retract"], state["leg"] = True, len(state["legs"])
-            away = self.tips[k] + _NUDGE_CLEARANCE_M * (est.rotation @ state["normal"])
-            state["legs"].append((away, 0.1))
-            self._nudge_traj = traj = MinJerk.with_speed(self.tips[k], away, self.t, 0.1, 0.2)
-            self._nudges = _NUDGES
+        nudge = self._nudge
+        was_retracting = nudge.retracting
+        target = nudge.update(self.t, self.tips[k], est.rotation, self._goal_error())
+        if nudge.retracting and not was_retracting:
+            self._nudges = NUDGES  # it turned (or slid) further off: no more nudges
             self.events.append(f"{self.t:.3f} s: nudge given up")
-        if state["leg"] < 0 or traj.done(self.t):
-            state["leg"] += 1
-            if state["retract"] and state["leg"] >= len(state["legs"]):
-                self._nudge_state = None  # off the face: home (the resting finger's target)
-                g = self.gains
-                self.ctrl.tip_tasks[k].controller = PD(g.hold_kp, g.hold_kd, dim=3)
-                return
-            if state["leg"] >= len(state["legs"]):
-                state["leg"] = len(state["legs"]) - 1  # done: it stays there, a stop
-            end, speed = state["legs"][state["leg"]]
-            start = self.tips[k] if state["leg"] == 0 else traj.end
-            self._nudge_traj = traj = MinJerk.with_speed(start, end, self.t, speed, 0.2)
-        p, v, a = traj(self.t)
+        if target is None:
+            self._nudge = None  # off the face: home (the resting finger's target)
+            g = self.gains
+            self.ctrl.tip_tasks[k].controller = PD(g.hold_kp, g.hold_kd, dim=3)
+            return
+        p, v, a = target
         targets, vel, acc = self.home_tips.copy(), np.zeros((3, 3)), np.zeros((3, 3))
         targets[k], vel[k], acc[k] = p, v, a
         self.ctrl.set_free_targets(targets, vel, acc, fingers=[k])

@@ -27,6 +27,7 @@ __all__ = [
     "Primitive",
     "decompose_rotation",
     "face_up_rotations",
+    "level_rotation",
     "regrasp_rotation",
     "rotation_angles",
 ]
@@ -242,6 +243,19 @@ def rotation_angles(rotation: np.ndarray, rotations: np.ndarray) -> np.ndarray:
     """Angles [rad] of the rotations from ``rotation`` (3, 3) to each of ``rotations`` (n, 3, 3)."""
     traces = np.einsum("ij,nij->n", np.asarray(rotation, dtype=float), rotations)
     return np.arccos(np.clip(0.5 * (traces - 1.0), -1.0, 1.0))
+
+
+def level_rotation(rotation: np.ndarray) -> np.ndarray:
+    """The face-up orientation (3, 3) nearest to ``rotation``: its most vertical axis turned
+    onto the world z axis by the smallest rotation."""
+    k = int(np.argmax(np.abs(rotation[2])))
+    axis = rotation[:, k] * np.sign(rotation[2, k])
+    tilt = np.cross(axis, [0.0, 0.0, 1.0])
+    s = float(np.linalg.norm(tilt))
+    if s < 1e-12:
+        return rotation.copy()
+    angle = float(np.arctan2(s, axis[2]))
+    return pin.exp3(tilt / s * angle) @ rotation
 
 
 def face_up_rotations(n_yaw: int = 72) -> np.ndarray:

@@ -1,0 +1,277 @@
+"""The cuboid at level 4: hang it from a hinge in the goal orientation, roll it first, nudge it.
+
+Two point contacts cannot resist a moment about the line through them, so a cuboid held by
+two fingers hangs from that line like a pendulum: its centre of mass comes to rest straight
+below it. The level-4 cuboid uses that swing to set its orientation:
+
+* **Hinge grasp** (:func:`hinge_options`): both contacts are offset from the face centres along
+  the goal's up direction (:func:`~wbc.trifinger.grasp.hinge_offset`), so that, hung from the
+  line through them, the cuboid rests in the goal orientation. The faces must be vertical
+  where it lies, the line within asin(:data:`HINGE_TILT_SIN`) of level at the goal and turned
+  about the vertical by at most :data:`HINGE_MAX_YAW_RAD` on the way, the swing as it comes off
+  the table at most :data:`HINGE_MAX_SWING_RAD`, the fingertips clear of the table. The QP
+  commands no moment about the line
+  (:attr:`~wbc.trifinger.controller.TriFingerController.hinge_free`).
+* **Roll first** (:func:`roll_options`) when no hinge fits where it lies: hung from its end
+  faces, offset towards the face that should come up, it rolls 90 deg about its long axis onto
+  the next long face as it comes off the table (and may be turned up to 90 deg about the
+  vertical), then is put down; the next grasp is the goal hinge.
+* **Nudge** (:func:`nudge_candidates`, :class:`Nudge`): at the goal, the contacts' friction
+  holds the angle about the line, and the fingertips roll on the faces on the way, so the
+  hinge is not quite where it was planned. If the cuboid hangs more than :data:`NUDGE_RAD` off
+  the goal about the line, the resting finger pushes a face point along the arc about the line
+  that turns it by the error, then stays there as a stop (given up if the error grows by
+  :data:`NUDGE_WORSE_RAD` past its best).
+
+Everything here is geometry on the estimated pose (no plant, no QP): the state machine
+(:mod:`wbc.trifinger.fsm`) checks reach and drives the controller.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from .grasp import face_normals_local, hinge_offset
+from .primitives import MinJerk, level_rotation
+
+__all__ = [
+    "HINGE_MAX_SWING_RAD",
+    "HINGE_LAST_SWING_RAD",
+    "HINGE_MAX_YAW_RAD",
+    "HINGE_TILT_SIN",
+    "NUDGE_RAD",
+    "NUDGES",
+    "NUDGE_WORSE_RAD",
+    "NUDGE_CLEARANCE_M",
+    "NUDGE_PRESS_M",
+    "ROLL_HEIGHT_M",
+    "MAX_ROLLS",
+    "hinge_options",
+    "roll_options",
+    "hinge_error",
+    "nudge_candidates",
+    "Nudge",
+]
+
+HINGE_FACE_SIN = 0.3  #: its faces this close to vertical where it lies [-]
+HINGE_TILT_SIN = 0.8  #: the line through it this close to level at the goal [-]
+HINGE_MIN_SHARE = 0.3  #: the goal's up direction this far off the line [-]
+HINGE_TABLE_M = 0.004  #: the tip spheres clear the table by this [m]
+HINGE_MAX_SWING_RAD = float(np.radians(65.0))  #: at most this swing as it leaves the table
+HINGE_LAST_SWING_RAD = float(np.radians(80.0))  #: ... when no roll helps
+HINGE_MAX_YAW_RAD = float(np.radians(100.0))  #: the line turned at most this much [rad]
+NUDGE_RAD = 0.1  #: hung this far off the goal about its hinge: nudge it [rad]
+NUDGES = 2  #: at most this many nudges per grasp
+NUDGE_WORSE_RAD = 0.1  #: a nudge that leaves it this much worse is given up [rad]
+NUDGE_SHIFT = 0.6  #: nudge points this far along the face (of its half sizes) [-]
+NUDGE_CLEARANCE_M = 0.01  #: the nudging tip comes in from this far off the face [m]
+NUDGE_PRESS_M = 0.002  #: ... and pushes along an arc this far inside it [m]
+ROLL_RISE = 0.6  #: the roll hinge's up direction (1, 0, this) in the end face [-]
+ROLL_HEIGHT_M = 0.04  #: the centre's height while it rolls [m]
+MAX_ROLLS = 2  #: at most this many rolls onto another long face per episode
+
+_Z = np.array([0.0, 0.0, 1.0])
+
+
+def hinge_options(
+    half: np.ndarray,
+    tip_radius: float,
+    rotation: np.ndarray,
+    position: np.ndarray,
+    goal_rotation: np.ndarray,
+    max_swing: float = HINGE_MAX_SWING_RAD,
+) -> list[tuple[float, int, np.ndarray]]:
+    """The goal hinges of the cuboid (half sizes ``half`` [m]) resting at ``rotation``,
+    ``position`` [m]: on a pair of faces vertical there, the line through the contacts within
+    asin(:data:`HINGE_TILT_SIN`) of level at ``goal_rotation`` and turned by at most
+    :data:`HINGE_MAX_YAW_RAD` about the vertical on the way, the contacts high enough for tips
+    of ``tip_radius`` [m] to clear the table, the swing as it comes off the table at most
+    ``max_swing`` [rad].
+
+    Returns:
+        (score, body axis of the line, contact offset (3,) [m]) per hinge, lowest score first;
+        the score is the swing + the line's yaw / 2 [rad].
+    """
+    up_goal = goal_rotation.T @ _Z
+    out = []
+    for axis in range(3):
+        if abs(rotation[2, axis]) > HINGE_FACE_SIN or abs(goal_rotation[2, axis]) > HINGE_TILT_SIN:
+            continue  # top / bottom faces where it lies; one finger under the other at the goal
+        offset, share = hinge_offset(half, axis, up_goal)
+        rise = float(rotation[2] @ offset)
+        if share < HINGE_MIN_SHARE or position[2] + rise < tip_radius + HINGE_TABLE_M:
+            continue  # no offset hangs it so, or the tips would hit the table
+        swing = float(np.arccos(np.clip(rise / np.linalg.norm(offset), -1.0, 1.0)))
+        d0, d1 = rotation[:2, axis], goal_rotation[:2, axis]
+        yaw = abs(float(np.arctan2(d0[0] * d1[1] - d0[1] * d1[0], d0 @ d1)))
+        if swing <= max_swing and yaw <= HINGE_MAX_YAW_RAD:
+            out.append((swing + 0.5 * yaw, axis, offset))
+    return sorted(out, key=lambda o: o[0])
+
+
+def roll_options(
+    half: np.ndarray,
+    tip_radius: float,
+    rotation: np.ndarray,
+    position: np.ndarray,
+    goal_rotation: np.ndarray,
+) -> list[tuple[float, np.ndarray, np.ndarray]]:
+    """Regrasps that set the cuboid (resting at ``rotation``, ``position`` [m]) down in a
+    face-up orientation from which there is a goal hinge (:func:`hinge_options`): rolled
+    about its long axis onto the next long face (90 deg either way) or not, and turned about
+    the vertical by at most 90 deg (15 deg steps). Hung from its end faces, the contacts are
+    offset towards the face that comes up and :data:`ROLL_RISE` up (the tips clear the
+    table): it swings over as it comes off the table.
+
+    Returns:
+        (score, contact offset (3,) [m] on the end faces, orientation (3, 3) to set it down
+        in), lowest score first (the hinge's score + roll / 4 + yaw / 2 [rad]); empty if it
+        stands on an end face.
+    """
+    long = int(np.argmax(half))
+    if abs(rotation[2, long]) > HINGE_FACE_SIN:
+        return []  # on an end face
+    up_now = rotation.T @ _Z
+    options = []
+    for sign in (1.0, -1.0, 0.0):
+        rolled = level_rotation(pin.exp3(rotation[:, long] * sign * np.pi / 2) @ rotation)
+        k = int(np.argmax(np.abs(rolled[2])))
+        side = np.zeros(3)
+        side[k] = np.sign(rolled[2, k])  # the body axis that comes up
+        offset, _ = hinge_offset(half, long, side + (ROLL_RISE if sign else 1.0) * up_now)
+        for yaw in np.radians(np.arange(-90.0, 90.1, 15.0)):
+            if sign == 0.0 and yaw == 0.0:
+                continue  # no turn: not a regrasp
+            end = pin.exp3(_Z * yaw) @ rolled
+            hinges = hinge_options(half, tip_radius, end, position, goal_rotation)
+            if hinges:
+                score = hinges[0][0] + 0.25 * abs(sign) * np.pi / 2 + 0.5 * abs(yaw)
+                options.append((score, offset, end))
+    return sorted(options, key=lambda o: o[0])
+
+
+def hinge_error(
+    tips: np.ndarray, rotation: np.ndarray, goal_rotation: np.ndarray
+) -> tuple[float, np.ndarray, np.ndarray]:
+    """The orientation error from ``rotation`` to ``goal_rotation`` about the line through
+    the two grasping fingertips ``tips`` (2, 3) [m]: (error [rad], the line's unit direction
+    (3,), its midpoint (3,) [m])."""
+    d = tips[1] - tips[0]
+    d /= max(float(np.linalg.norm(d)), 1e-9)
+    e = pin.log3(goal_rotation @ rotation.T)
+    return float(e @ d), d, tips.mean(axis=0)
+
+
+def nudge_candidates(
+    half: np.ndarray,
+    tip_radius: float,
+    position: np.ndarray,
+    rotation: np.ndarray,
+    hinge_normals_local: np.ndarray,
+    error_rad: float,
+    direction: np.ndarray,
+    midpoint: np.ndarray,
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Where a fingertip can push the hung cuboid (at ``position`` [m], ``rotation``) to turn
+    it about its hinge line (unit ``direction``, through ``midpoint`` [m]) by ``error_rad``:
+    the points on the faces other than the hinge's (``hinge_normals_local``) and not turned
+    down, at the face centres and ±:data:`NUDGE_SHIFT` of the half sizes along the face,
+    whose inward push has a moment about the line of the error's sign.
+
+    Returns:
+        (tip centre (3,) [m], outward face normal (3,)) in the object frame, the largest
+        moment per newton first.
+    """
+    hinge_axes = {int(np.argmax(np.abs(n))) for n in hinge_normals_local}
+    candidates = []
+    for face, n in enumerate(face_normals_local()):
+        axis = face // 2
+        n_w = rotation @ n
+        if axis in hinge_axes or n_w[2] < -0.3:
+            continue  # a hinge face, or under the object
+        others = [i for i in range(3) if i != axis]
+        for a in (-1.0, 0.0, 1.0):
+            for b in (-1.0, 0.0, 1.0):
+                p = n * half[axis]
+                p[others[0]] += a * NUDGE_SHIFT * half[others[0]]
+                p[others[1]] += b * NUDGE_SHIFT * half[others[1]]
+                moment = float(direction @ np.cross(position + rotation @ p - midpoint, -n_w))
+                if moment * error_rad > 0.0:
+                    candidates.append((abs(moment), p + tip_radius * n, n))
+    return [(tip, n) for _, tip, n in sorted(candidates, key=lambda c: -c[0])]
+
+
+class Nudge:
+    """One nudge of the resting fingertip: over the face, to it, and along the arc about the
+    hinge line, then it stays there as a stop; it backs off if the error grows.
+
+    Built by :meth:`plan`. Each :meth:`update` gives the fingertip's target (position,
+    velocity, acceleration) on minimum-jerk legs, or None once it has backed off.
+
+    Attributes:
+        legs: (end point (3,) [m], speed [m/s]) of each leg, in order.
+        best_rad: the smallest orientation error to the goal seen so far [rad].
+        retracting: the nudge was given up; the tip backs off the face.
+    """
+
+    def __init__(self, legs, normal_local: np.ndarray, error_rad: float):
+        self.legs = [(np.asarray(p, dtype=float), float(s)) for p, s in legs]
+        self.normal_local = np.asarray(normal_local, dtype=float)
+        self.best_rad = float(error_rad)
+        self.retracting = False
+        self._leg = -1
+        self._traj: MinJerk | None = None
+
+    @classmethod
+    def plan(
+        cls,
+        tip_local: np.ndarray,
+        normal_local: np.ndarray,
+        position: np.ndarray,
+        rotation: np.ndarray,
+        half: np.ndarray,
+        hinge: tuple[float, np.ndarray, np.ndarray],
+        speed_mps: float,
+        error_rad: float,
+        above_m: float,
+    ) -> Nudge:
+        """The legs of a nudge at the face point ``tip_local`` (normal ``normal_local``,
+        object frame; :func:`nudge_candidates`) of the cuboid at ``position`` [m],
+        ``rotation``, half sizes ``half`` [m]: above the pre-push point (``above_m`` [m] over
+        the object's top), down to it (:data:`NUDGE_CLEARANCE_M` off the face) at
+        ``speed_mps``, onto the face at 0.05 m/s, then along the arc that turns the face point
+        (:data:`NUDGE_PRESS_M` inside it) about the hinge line by its error at 0.02 m/s.
+        ``hinge``: :func:`hinge_error`; ``error_rad``: the orientation error to the goal now."""
+        err, d, mid = hinge
+        tip_w = position + rotation @ tip_local
+        n_w = rotation @ normal_local
+        pre = tip_w + NUDGE_CLEARANCE_M * n_w
+        top = position[2] + float(np.abs(rotation[2]) @ half)
+        above = np.r_[pre[:2], max(pre[2], top + above_m)]
+        turned = mid + pin.exp3(d * err) @ (tip_w - NUDGE_PRESS_M * n_w - mid)
+        legs = [(above, speed_mps), (pre, speed_mps), (tip_w, 0.05), (turned, 0.02)]
+        return cls(legs, normal_local, error_rad)
+
+    def update(self, t: float, tip: np.ndarray, rotation: np.ndarray, error_rad: float):
+        """The fingertip target at time ``t`` [s] for the tip now at ``tip`` [m], the cuboid
+        at ``rotation`` and ``error_rad`` [rad] off the goal: (p, v, a) (3,) each, or None
+        once the nudge has backed off the face."""
+        self.best_rad = min(self.best_rad, error_rad)
+        traj = self._traj
+        if not self.retracting and error_rad > self.best_rad + NUDGE_WORSE_RAD:
+            # the push turned (or slid) it further off: off the face
+            self.retracting, self._leg = True, len(self.legs)
+            away = tip + NUDGE_CLEARANCE_M * (rotation @ self.normal_local)
+            self.legs.append((away, 0.1))
+            self._traj = traj = MinJerk.with_speed(tip, away, t, 0.1, 0.2)
+        if self._leg < 0 or traj.done(t):
+            self._leg += 1
+            if self.retracting and self._leg >= len(self.legs):
+                return None
+            if self._leg >= len(self.legs):
+                self._leg = len(self.legs) - 1  # done: it stays there, a stop
+            end, speed = self.legs[self._leg]
+            start = tip if self._leg == 0 else traj.end
+            self._traj = traj = MinJerk.with_speed(start, end, t, speed, 0.2)
+        return traj(t)
