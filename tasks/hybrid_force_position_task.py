@@ -24,7 +24,9 @@ class HybridForcePositionTask(CartesianImpedanceTask):
 
     where ``f_meas`` is the measured wrench **the robot applies on the environment** (from a
     wrist force-torque sensor) in task axes. The world wrench ``F = blkdiag(R, R) F_task`` is
-    realised as in :class:`CartesianImpedanceTask`: ``J q̈ = Λ⁻¹ F``.
+    realised as in :class:`CartesianImpedanceTask`: ``J q̈ = Λ⁻¹ F``, or with
+    ``decoupled_axes`` (task axes) the inertia-shaped ``J q̈ = Λ_d⁻¹ F`` (e.g. a decoupled
+    force axis and the position axes do not accelerate each other).
 
     Args:
         frame: the controlled frame (e.g. the peg tip).
@@ -101,6 +103,10 @@ class HybridForcePositionTask(CartesianImpedanceTask):
         Rt = np.zeros((6, 6))
         Rt[:3, :3] = Rt[3:, 3:] = self.task_rotation
         return Rt
+
+    def law_axes(self) -> np.ndarray:
+        """World from task axes, ``blkdiag(R_task, R_task)`` (6×6)."""
+        return self._rotation6()
 
     def _set_law_inertia(self, eigenvalues: np.ndarray, eigenvectors: np.ndarray) -> None:
         # the law works in task axes: Rtᵀ Λ Rt = (Rtᵀ V) diag(λ) (Rtᵀ V)ᵀ

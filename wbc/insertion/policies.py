@@ -334,6 +334,11 @@ class HybridPolicy(Policy):
             10 episodes, with transfer lead 0 and ``descend_gain`` 0.2: 1 mm above median
             1.80 -> 1.44 s, F10 max 22 -> 12 N; the old tuning (lead 12 mm, gain 0.6) with
             the compensation overshot onto the rim (F10 ≤ 20 N 90 -> 60 %).
+        inertia_shaping: decouple the hole axis z by inertia shaping (every command's
+            ``decoupled_axes`` is z: the peg-tip task commands ``J q̈ = Λ_d⁻¹ F`` with the x-z,
+            y-z and z-rotation terms of ``Λ`` zeroed), so the rise, the descent and the
+            force-controlled landing no longer push the tip sideways through the arm's
+            ``Λ_xz`` ≈ -3.3 kg (0.2-0.5 mm per mm of descent).
         align_fraction: the gate's lateral tolerance, fraction of the per-side clearance
             (0.5 as 0.8 at 1 mm below, seed 5, 10 episodes: one rim landing at 29 N, released
             aligned but still moving sideways ~4 mm/s).
@@ -392,6 +397,7 @@ class HybridPolicy(Policy):
         free_tilt_phases: tuple[str, ...] = (),
         tilt_damping: float = 1.0,
         friction_compensation: bool = True,
+        inertia_shaping: bool = False,
         landing_force_n: float = 5.0,
         landing_speed_m_s: float = 0.012,
         transfer_feedforward_s: float = 0.15,
@@ -399,6 +405,8 @@ class HybridPolicy(Policy):
     ):
         super().__init__(geometry)
         self.friction_compensation = bool(friction_compensation)
+        self.inertia_shaping = bool(inertia_shaping)
+        self._decoupled_axes = np.array([0, 0, int(self.inertia_shaping), 0, 0, 0], dtype=bool)
         if not 0.0 < correction_gain <= 1.0:
             raise InvalidInput(f"correction_gain must be in (0, 1], got {correction_gain}")
         require_finite(
@@ -580,6 +588,7 @@ class HybridPolicy(Policy):
     def __call__(self, obs: Observation) -> Command:
         command = self._command(obs)
         command.friction_compensation = self.friction_compensation
+        command.decoupled_axes = self._decoupled_axes
         return command
 
     def _command(self, obs: Observation) -> Command:

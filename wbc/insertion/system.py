@@ -123,6 +123,12 @@ class Command:
             (see :class:`InsertionSystem`). Off by default, so the PD / PID / variable-stiffness
             policies meet the friction the issue wants them to meet; the hybrid policy turns
             it on.
+        decoupled_axes: (6,) bools, world axes: the peg-tip task's inertia shaping
+            (:class:`~wbc.tasks.cartesian_impedance_task.CartesianImpedanceTask`): it commands
+            ``J q̈ = Λ_d⁻¹ F``, ``Λ_d`` the task-space inertia with the cross terms of these
+            axes zeroed, so a command on a decoupled axis (e.g. z) does not move the others
+            through the arm's inertia coupling (at the hole ``Λ_xz`` ≈ -3.3 kg). None by
+            default (``Λ⁻¹ F``, the torque law ``τ = Jᵀ F + h``); the hybrid policy decouples z.
     """
 
     target: pin.SE3
@@ -132,6 +138,7 @@ class Command:
     force_target: np.ndarray = field(default_factory=lambda: np.zeros(6))
     force_damping: np.ndarray = field(default_factory=lambda: np.full(6, FORCE_DAMPING))
     friction_compensation: bool = False
+    decoupled_axes: np.ndarray = field(default_factory=lambda: np.zeros(6, dtype=bool))
 
 
 @dataclass
@@ -336,6 +343,7 @@ class InsertionSystem:
         self.task.set_stiffness(self.stiffness)
         self.task.impedance.set_integral_gain(0.0)
         self.task.set_position_axes(np.ones(6, dtype=bool))
+        self.task.set_decoupled_axes(np.zeros(6, dtype=bool))
         self.task.set_target(pose)
         self.task.reset_force_integral()
         self.command = Command(pose, self.stiffness.copy())
@@ -417,6 +425,9 @@ class InsertionSystem:
             raise InvalidShape("force_axes", axes.shape, (6,))
         force_target = _vector6(command.force_target, "force_target")
         force_damping = bounded_gain(command.force_damping, 6, "force_damping", None)
+        decoupled = np.asarray(command.decoupled_axes, dtype=bool)
+        if decoupled.shape != (6,):
+            raise InvalidShape("decoupled_axes", decoupled.shape, (6,))
         new_target = not _same_pose(command.target, self.command.target)
         if new_target:
             self._start_target = self.task.target.copy()
@@ -429,6 +440,8 @@ class InsertionSystem:
             self.task.reset_force_integral()
         self.task.set_force_target(force_target)
         self.task.force_damping = force_damping
+        if not np.array_equal(decoupled, self.command.decoupled_axes):
+            self.task.set_decoupled_axes(decoupled)
         self.command = Command(
             command.target.copy(),
             stiffness,
@@ -437,6 +450,7 @@ class InsertionSystem:
             force_target,
             force_damping,
             bool(command.friction_compensation),
+            decoupled,
         )
 
     def step(self, command: Command | None = None) -> Observation:
