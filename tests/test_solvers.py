@@ -5,7 +5,7 @@ import pytest
 import qpsolvers
 from core_models import panda, panda_q
 
-from wbc import SolverNotFound, WholeBodyController
+from wbc import InvalidInput, SolverNotFound, WholeBodyController
 from wbc.solvers import ProxsuiteSolver, QpsolversSolver, make_solver
 from wbc.tasks import FrameTask, PostureTask
 
@@ -99,3 +99,57 @@ def test_controller_backends_give_the_same_torque(name):
         results.append(ctrl.solve(q, np.zeros(7)))
     assert all(r.found for r in results)
     np.testing.assert_allclose(results[0].tau, results[1].tau, atol=1e-5)
+
+
+def _kkt_residual(x, H, g, C, lower, upper, active_tol=1e-7):
+    """Optimality certificate of a QP with inequalities only: the stationarity residual
+    ‖H x + g + Aᵀ μ‖ / ‖g‖ over multipliers μ >= 0 of the active rows (NNLS), A the active
+    rows of C (upper bounds) and of -C (lower bounds)."""
+    from scipy.optimize import nnls
+
+    cx = C @ x
+    tol = active_tol * (1.0 + np.abs(cx))
+    at_upper = np.isfinite(upper) & (cx > upper - tol)
+    at_lower = np.isfinite(lower) & (cx < lower + tol)
+    A = np.vstack((C[at_upper], -C[at_lower]))
+    grad = H @ x + g
+    if A.shape[0] == 0:
+        return float(np.linalg.norm(grad) / np.linalg.norm(g))
+    _, res = nnls(A.T, -grad)
+    return float(res / np.linalg.norm(g))
+
+
+def test_jacobi_scaling_solves_the_ill_conditioned_cuboid_grasp_qp():
+    """A Goal-state QP of the TriFinger cuboid (15 variables: 9 joint accelerations, two
+    contact forces; friction pyramids, normal-force bounds, torque and joint limits), caught
+    where the controller fell back to the safe torque. Feasible, but its Hessian's condition
+    number is ~2e14: the contact forces are weighed ~1e9, the grasping fingers' accelerations
+    only by the regulariser. Scaled to a unit Hessian diagonal, daqp solves it; the solution
+    satisfies the constraints and the KKT conditions."""
+    from pathlib import Path
+
+    data = np.load(Path(__file__).parent / "data" / "cuboid_grasp_qp.npz")
+    H, g, E, e, C, lower, upper = (data[k] for k in ("H", "g", "E", "e", "C", "lower", "upper"))
+    assert np.linalg.cond(H) > 1e13
+    d = 1.0 / np.sqrt(np.diag(H))
+    assert np.linalg.cond(d[:, None] * H * d[None, :]) < 1e11
+    sol = QpsolversSolver("daqp", jacobi_scaling=True).solve(H, g, E, e, C, lower, upper)
+    assert sol.found, sol.status
+    assert sol.violation < 1e-9
+    assert "Jacobi-scaled" in sol.status
+    assert _kkt_residual(sol.x, H, g, C, lower, upper) < 1e-6
+    moved = sol.x.copy()
+    moved[9] += 1e-3  # 1 mN off in one contact force: the certificate sees it
+    assert _kkt_residual(moved, H, g, C, lower, upper) > 1e-4
+    # on a well-posed problem the scaled solve gives the unscaled solution
+    H2, g2, E2, e2, C2, lo2, up2 = random_qp(np.random.default_rng(4))
+    plain = QpsolversSolver("daqp").solve(H2, g2, E2, e2, C2, lo2, up2)
+    scaled = QpsolversSolver("daqp", jacobi_scaling=True).solve(H2, g2, E2, e2, C2, lo2, up2)
+    np.testing.assert_allclose(scaled.x, plain.x, atol=1e-8)
+
+
+def test_rescue_solver_must_be_a_qpsolvers_backend():
+    with pytest.raises(InvalidInput, match="rescue_solver must be a qpsolvers back-end"):
+        WholeBodyController(panda(), rescue_solver="proxsuite")
+    with pytest.raises(SolverNotFound, match="not installed"):
+        WholeBodyController(panda(), rescue_solver="no_such_solver")

@@ -90,6 +90,12 @@ class WholeBodyController:
         backup_solver: a qpsolvers name tried on the same problem when the main solver fails
             (default ``"daqp"``, an active-set solver that is exact where the proximal one
             stalls); ``None`` for none. The result's level status says when it was used.
+        rescue_solver: a qpsolvers name tried last, when the main and the backup solver both
+            fail, on the problem with its variables scaled to a unit Hessian diagonal
+            (``jacobi_scaling`` of :class:`~wbc.solvers.QpsolversSolver`): a feasible QP whose
+            condition number is past what the others handle (the TriFinger cuboid grasp,
+            ~1e14: contact forces weighed ~1e9 beside joint accelerations ~1e-4) is solved
+            instead of falling back to the safe torque. ``None`` for none.
         torque_limits: add :class:`TorqueLimits` from the model's effort limits (inverse
             dynamics). Pass False to leave them out, or add your own.
         joint_limits: add :class:`JointLimits` from the model's position / velocity limits.
@@ -106,6 +112,7 @@ class WholeBodyController:
         dt: float = 1e-3,
         solver: str = "proxsuite",
         backup_solver: str | None = "daqp",
+        rescue_solver: str | None = "daqp",
         torque_limits: bool = True,
         joint_limits: bool = True,
         regularization: float = 1e-6,
@@ -129,6 +136,14 @@ class WholeBodyController:
         self.solver_name = solver
         make_solver(solver)  # fail now on an unknown name
         self._backup = None if backup_solver is None else make_solver(backup_solver)
+        if rescue_solver == "proxsuite":
+            raise InvalidInput(
+                "rescue_solver must be a qpsolvers back-end (it solves the Jacobi-scaled "
+                "problem), e.g. 'daqp', or None; got 'proxsuite'"
+            )
+        self._rescue = (
+            None if rescue_solver is None else make_solver(rescue_solver, jacobi_scaling=True)
+        )
         self.regularization = float(regularization)
         self.cascade_tolerance = float(cascade_tolerance)
         self.fallback_damping = as_gain(fallback_damping, robot.na, "fallback_damping")
@@ -407,6 +422,14 @@ class WholeBodyController:
                 sol = self._backup.solve(lv.H, lv.g, problem.E, problem.e, C, lo, up)
                 sol.status = f"{first.status}; backup {self._backup.name}: {sol.status}"
                 sol.solve_time += first.solve_time
+            if not sol.found and self._rescue is not None:
+                # ill-conditioned (not infeasible) problems: the same QP with its variables
+                # scaled to a unit Hessian diagonal (tried last: ticks the others solve are
+                # unchanged)
+                failed = sol
+                sol = self._rescue.solve(lv.H, lv.g, problem.E, problem.e, C, lo, up)
+                sol.status = f"{failed.status}; rescue {self._rescue.name}: {sol.status}"
+                sol.solve_time += failed.solve_time
             total += sol.solve_time
             reports.append(
                 LevelReport(lv.level, sol.found, sol.status, sol.solve_time, sol.iterations)

@@ -223,9 +223,23 @@ class ProxsuiteSolver(QpSolver):
 
 
 class QpsolversSolver(QpSolver):
-    """Any solver installed for ``qpsolvers``, chosen by name (daqp, quadprog, osqp, ...)."""
+    """Any solver installed for ``qpsolvers``, chosen by name (daqp, quadprog, osqp, ...).
 
-    def __init__(self, name: str, *, tolerance: float = 1e-6, **options):
+    Args:
+        name: the qpsolvers back-end.
+        tolerance: accepted constraint violation of the returned solution.
+        jacobi_scaling: solve for ``y = x / d`` with ``d_i = 1 / sqrt(H_ii)`` (the Hessian's
+            diagonal scaled to 1; the minimiser is the same). A QP whose variables differ in
+            scale by many orders (contact forces weighed ~1e9, joint accelerations ~1e2) can
+            have a condition number past 1e14, where active-set and proximal solvers fail;
+            scaled, the same problem is well posed. The solution is checked on the original
+            constraints.
+        options: passed on to ``qpsolvers.solve_problem``.
+    """
+
+    def __init__(
+        self, name: str, *, tolerance: float = 1e-6, jacobi_scaling: bool = False, **options
+    ):
         import qpsolvers
 
         if name not in qpsolvers.available_solvers:
@@ -236,14 +250,29 @@ class QpsolversSolver(QpSolver):
             )
         super().__init__(tolerance)
         self.name = name
+        self.jacobi_scaling = bool(jacobi_scaling)
         self.options = options
 
     def solve(self, H, g, E, e, C, lower, upper) -> QpSolution:
-        import qpsolvers
-
         if np.any(lower > upper):
             i = int(np.argmax(lower - upper))
             return QpSolution(False, None, f"empty bounds: row {i}", 0.0)
+        if not self.jacobi_scaling:
+            x, status, elapsed = self._solve(H, g, E, e, C, lower, upper)
+            return self._check(x, E, e, C, lower, upper, status, elapsed, 0)
+        diag = np.diag(H)
+        d = np.ones_like(diag)
+        positive = diag > 0
+        d[positive] = 1.0 / np.sqrt(diag[positive])
+        y, status, elapsed = self._solve(
+            d[:, None] * H * d[None, :], d * g, E * d[None, :], e, C * d[None, :], lower, upper
+        )
+        x = None if y is None else d * y
+        return self._check(x, E, e, C, lower, upper, f"{status} (Jacobi-scaled)", elapsed, 0)
+
+    def _solve(self, H, g, E, e, C, lower, upper) -> tuple[np.ndarray | None, str, float]:
+        import qpsolvers
+
         up = np.isfinite(upper)
         lo = np.isfinite(lower)
         G = np.vstack((C[up], -C[lo])) if C.shape[0] else None
@@ -256,8 +285,7 @@ class QpsolversSolver(QpSolver):
         t0 = time.perf_counter()
         sol = qpsolvers.solve_problem(problem, solver=self.name, **self.options)
         elapsed = time.perf_counter() - t0
-        status = "solved" if sol.found else "not solved"
-        return self._check(sol.x if sol.found else None, E, e, C, lower, upper, status, elapsed, 0)
+        return (sol.x if sol.found else None), ("solved" if sol.found else "not solved"), elapsed
 
 
 #: names accepted by :func:`make_solver` besides the qpsolvers back-ends
