@@ -192,3 +192,22 @@ def test_roll_options_set_it_down_face_up_with_a_goal_hinge():
 
 def _rotation(q):
     return pin.Quaternion(q[0], q[1], q[2], q[3]).normalized().toRotationMatrix()
+
+
+def test_two_rolls_when_the_goal_needs_the_bottom_face_up():
+    """L4 goal 10 (its up direction is the start's bottom face, 0.85): no single roll leads
+    to a goal hinge; with two allowed, the first is a 90-deg roll about the long axis, after
+    which one more does."""
+    task = goal_set(4, 11, half_sizes_m=HALF_M)[10]
+    start = _rotation(task.start.quaternion)
+    position = np.asarray(task.start.position, dtype=float)
+    goal = _rotation(task.goal.quaternion)
+    assert roll_options(HALF_M, TIP_RADIUS_M, start, position, goal) == []
+    options = roll_options(HALF_M, TIP_RADIUS_M, start, position, goal, rolls=2)
+    assert options
+    assert start[2, 2] > 0.999  # it starts on its -z face
+    for _, _, end in options:
+        assert abs(end[2, 1]) < 1e-9  # the long axis level
+        assert abs(end[2, 2]) < 1e-9  # the top face on a side
+        assert hinge_options(HALF_M, TIP_RADIUS_M, end, position, goal) == []
+        assert roll_options(HALF_M, TIP_RADIUS_M, end, position, goal)

@@ -432,7 +432,12 @@ class TriFingerSystem:
         half = self.ctrl.object_half_sizes
         long = int(np.argmax(half))
         options = roll_options(
-            half, self.ctrl.tip_radius, est.rotation, est.position, self.goal_rotation
+            half,
+            self.ctrl.tip_radius,
+            est.rotation,
+            est.position,
+            self.goal_rotation,
+            MAX_ROLLS - self._rolls,
         )
         reach = self._reach_now
         for _, offset, end in options:

@@ -116,6 +116,7 @@ def roll_options(
     rotation: np.ndarray,
     position: np.ndarray,
     goal_rotation: np.ndarray,
+    rolls: int = 1,
 ) -> list[tuple[float, np.ndarray, np.ndarray]]:
     """Regrasps that set the cuboid (resting at ``rotation``, ``position`` [m]) down in a
     face-up orientation from which there is a goal hinge (:func:`hinge_options`): rolled
@@ -124,10 +125,14 @@ def roll_options(
     offset towards the face that comes up and :data:`ROLL_RISE` up (the tips clear the
     table): it swings over as it comes off the table.
 
+    With ``rolls`` >= 2 and no such regrasp (the goal needs the face that is down now on
+    top), the first of two 90-deg rolls (no turn about the vertical) after which one of
+    ``rolls`` - 1 more leads to a goal hinge.
+
     Returns:
         (score, contact offset (3,) [m] on the end faces, orientation (3, 3) to set it down
-        in), lowest score first (the hinge's score + roll / 4 + yaw / 2 [rad]); empty if it
-        stands on an end face.
+        in), lowest score first (the hinge's score + roll / 4 + yaw / 2 [rad], summed over
+        the rolls); empty if it stands on an end face or no regrasp leads to a hinge.
     """
     long = int(np.argmax(half))
     if abs(rotation[2, long]) > HINGE_FACE_SIN:
@@ -148,6 +153,16 @@ def roll_options(
             if hinges:
                 score = hinges[0][0] + 0.25 * abs(sign) * np.pi / 2 + 0.5 * abs(yaw)
                 options.append((score, offset, end))
+    if not options and rolls > 1:
+        for sign in (1.0, -1.0):
+            rolled = level_rotation(pin.exp3(rotation[:, long] * sign * np.pi / 2) @ rotation)
+            then = roll_options(half, tip_radius, rolled, position, goal_rotation, rolls - 1)
+            if then:
+                k = int(np.argmax(np.abs(rolled[2])))
+                side = np.zeros(3)
+                side[k] = np.sign(rolled[2, k])
+                offset, _ = hinge_offset(half, long, side + ROLL_RISE * up_now)
+                options.append((0.25 * np.pi / 2 + then[0][0], offset, rolled))
     return sorted(options, key=lambda o: o[0])
 
 
