@@ -338,7 +338,14 @@ class HybridPolicy(Policy):
             ``decoupled_axes`` is z: the peg-tip task commands ``J q̈ = Λ_d⁻¹ F`` with the x-z,
             y-z and z-rotation terms of ``Λ`` zeroed), so the rise, the descent and the
             force-controlled landing no longer push the tip sideways through the arm's
-            ``Λ_xz`` ≈ -3.3 kg (0.2-0.5 mm per mm of descent).
+            ``Λ_xz`` ≈ -3.3 kg (0.2-0.5 mm per mm of descent). The lateral-tilt block of
+            ``Λ`` is kept: all axes decoupled (``Λ_d = diag(Λ)``, also dropping the
+            x-ry / y-rx terms of the peg's lever) made the transfer arrive 6-16 mm off and
+            15 of 20 episodes land on the rim (1 mm below median 1.75 -> 2.14 s). Seed 11,
+            the first 20 episodes, off -> on: 1 mm straight 1.45 -> 1.12 s (F10 max 16.7 ->
+            2.2 N, no rim landing), above 1.36 -> 1.22 s, below 1.75 -> 1.62 s (gate hover
+            0.25 -> 0.1 s), 0.5 mm above 1.73 -> 1.52 s, below 2.00 -> 1.82 s; all 100 %,
+            F10 max 19.5 N.
         align_fraction: the gate's lateral tolerance, fraction of the per-side clearance
             (0.5 as 0.8 at 1 mm below, seed 5, 10 episodes: one rim landing at 29 N, released
             aligned but still moving sideways ~4 mm/s).
@@ -397,7 +404,7 @@ class HybridPolicy(Policy):
         free_tilt_phases: tuple[str, ...] = (),
         tilt_damping: float = 1.0,
         friction_compensation: bool = True,
-        inertia_shaping: bool = False,
+        inertia_shaping: bool = True,
         landing_force_n: float = 5.0,
         landing_speed_m_s: float = 0.012,
         transfer_feedforward_s: float = 0.15,
