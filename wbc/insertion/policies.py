@@ -247,10 +247,13 @@ class HybridPolicy(Policy):
       ``align_fraction`` of the per-side clearance, the z target stops ``hover_lead_m`` below
       the tip (friction holds it) until aligned or ``max_hold_s``. Once released the hole
       axis is **force controlled** (``landing_force_n`` down, damping
-      ``1.5 landing_force_n / landing_speed_m_s``), so whether the peg enters or lands on
-      the rim it arrives at about ``landing_speed_m_s`` and cannot push harder than the
-      landing force plus the impact (the arm's effective mass along z at the hole is ~9 kg:
-      the 10 ms peak is about the landing force + 0.9 N per mm/s).
+      ``1.5 landing_force_n / v``, the speed ``v`` that reaches ``landing_brake_height_m``
+      in one step, within [``landing_speed_m_s``, ``contact_speed_m_s``]), so whether the
+      peg enters or lands on the rim it arrives at about ``landing_speed_m_s`` and cannot
+      push harder than the landing force plus the impact (the arm's effective mass along z
+      at the hole is ~9 kg: the 10 ms peak is about the landing force + 0.9 N per mm/s).
+      All phases command the hole axis decoupled (``inertia_shaping``), so the z motion
+      does not push the tip sideways.
     * SEARCH (landed on the rim: ``−f_z > contact_force_n``): the hole axis (world z, the
       hole's axis) is force controlled at ``push_force_n`` down; laterally the set-point
       correction continues plus a Lissajous search of amplitude ``search_amplitude_m``.
