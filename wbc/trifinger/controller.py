@@ -257,6 +257,14 @@ class TriFingerController:
             with daqp's objective to 3e-11; looser ``eps_rel`` is either as slow (1e-8: 313
             iterations) or 0.1 N off (1e-7). The active-set daqp solves the small dense QP
             exactly.
+        rescue: the core's Jacobi-scaled rescue solve when both solvers fail (default off).
+            Near 1e14 (a grasp going bad: a finger sliding off a face) daqp and proxqp both
+            fail; the QP is still feasible, and the rescue solves it exactly. But on the
+            cuboid the safe fallback torque, and the Reset that _FALLBACK_TICKS of it in a
+            row trigger, did better than carrying on with the exact solution: with the
+            rescue, level 4 on 20 goals went from a mean of 0.099 to 0.144 (of the 5 goals
+            with such ticks, one better, 0.27 -> 0.11, four worse, two of them 0.06 -> 0.45
+            and 0.07 -> 0.64 after drops), and at level 3 goal 9 went from 0.001 to 0.127.
 
     Use: each tick set the references with :meth:`set_free_targets` (no contact) or
     :meth:`set_grasp_references` (after :meth:`grasp`), then :meth:`solve`.
@@ -270,6 +278,7 @@ class TriFingerController:
         *,
         dt: float = 0.001,
         solver: str | None = None,
+        rescue: bool = False,
     ):
         if not isinstance(mode, GraspMode):
             raise InvalidInput(
@@ -293,7 +302,13 @@ class TriFingerController:
             solver = "daqp" if is_elongated(half) else "proxsuite"
         backup = "daqp" if solver == "proxsuite" else "proxqp"
         # torque limits: model effort limits
-        self.wbc = WholeBodyController(self.robot, dt=dt, solver=solver, backup_solver=backup)
+        self.wbc = WholeBodyController(
+            self.robot,
+            dt=dt,
+            solver=solver,
+            backup_solver=backup,
+            rescue_solver="daqp" if rescue else None,
+        )
         self.solver = solver
         g = self.gains
         self.tip_tasks = [
