@@ -287,13 +287,7 @@ class HybridPolicy(Policy):
             gate (DESCEND; the force must exceed ``contact_force_n`` so a rim landing starts
             SEARCH). Seed 11, the first 20 episodes per cell: rim landings at 14-15 mm/s,
             F10 16-17.5 N (they were impedance landings at ~21 mm/s, 23-27 N); 1 mm above
-            F10 <= 20 N 80 -> 100 %, median 1.46 -> 1.44 s. ``landing_brake_height_m`` [m]:
-            above it the landing comes down faster, at the speed that reaches it in one step
-            (at most ``contact_speed_m_s``), so only the last step is at
-            ``landing_speed_m_s``. Seed 11, the first 20 episodes (with the inertia
-            shaping): 1 mm below median 1.62 -> 1.52 s (landing 0.3 -> 0.2 s), above 1.22
-            -> 1.22 s, straight 1.12 -> 1.07 s, 0.5 mm above 1.52 -> 1.47 s, below 1.82 ->
-            1.78 s, F10 max 19.0 N (0.5 mm brake height: 1 mm below 22.9 N, above 20.4 N).
+            F10 <= 20 N 80 -> 100 %, median 1.46 -> 1.44 s.
         max_lead_m: largest lead [m] of the z target below the measured tip near the surface.
         descend_gain [-], predict_s [s], correction_speed_m_s [m/s], descend_rotation_gain
             [-]: the DESCEND correction; gate_predict_s [s] (0.12: 1 mm below, seed 5, the
@@ -416,7 +410,6 @@ class HybridPolicy(Policy):
         inertia_shaping: bool = True,
         landing_force_n: float = 5.0,
         landing_speed_m_s: float = 0.012,
-        landing_brake_height_m: float = 0.001,
         transfer_feedforward_s: float = 0.15,
         transfer_correction_speed_m_s: float = 0.02,
     ):
@@ -456,7 +449,6 @@ class HybridPolicy(Policy):
                 "straight_descend_gain": straight_descend_gain,
                 "descend_rotation_gain": descend_rotation_gain,
                 "rise_overshoot_m": rise_overshoot_m,
-                "landing_brake_height_m": landing_brake_height_m,
             },
             allow_zero=True,
         )
@@ -512,7 +504,6 @@ class HybridPolicy(Policy):
         self.tilt_damping = float(tilt_damping)
         self.landing_force_n = float(landing_force_n)
         self.landing_speed_m_s = float(landing_speed_m_s)
-        self.landing_brake_height_m = float(landing_brake_height_m)
         self.transfer_feedforward_s = float(transfer_feedforward_s)
         self.transfer_correction_speed_m_s = float(transfer_correction_speed_m_s)
         self._speed_now = self.correction_speed_m_s
@@ -693,14 +684,7 @@ class HybridPolicy(Policy):
         self.target_position = np.r_[g.hole_position[:2] + self.offset_xy, z]
         self.target_rotation = self._aligned_rotation()
         if self.released:  # the landing: force controlled along the axis, at a set speed
-            # the speed that reaches ``landing_brake_height_m`` in one step, within
-            # [landing_speed, contact_speed]: only the last step before the surface is slow
-            speed = np.clip(
-                (height - self.landing_brake_height_m) / POLICY_PERIOD_S,
-                self.landing_speed_m_s,
-                max(self.contact_speed_m_s, self.landing_speed_m_s),
-            )
-            damping = 1.5 * self.landing_force_n / float(speed)
+            damping = 1.5 * self.landing_force_n / self.landing_speed_m_s
             return self._force_command(_stiffness(STIFFNESS_MAX[0]), self.landing_force_n, damping)
         target = pin.SE3(self.target_rotation, self.target_position.copy())
         return Command(target, _stiffness(STIFFNESS_MAX[0]))
