@@ -247,11 +247,10 @@ class HybridPolicy(Policy):
       ``align_fraction`` of the per-side clearance, the z target stops ``hover_lead_m`` below
       the tip (friction holds it) until aligned or ``max_hold_s``. Once released the hole
       axis is **force controlled** (``landing_force_n`` down, damping
-      ``1.5 landing_force_n / v``, the speed ``v`` that reaches ``landing_brake_height_m``
-      in one step, within [``landing_speed_m_s``, ``contact_speed_m_s``]), so whether the
-      peg enters or lands on the rim it arrives at about ``landing_speed_m_s`` and cannot
-      push harder than the landing force plus the impact (the arm's effective mass along z
-      at the hole is ~9 kg: the 10 ms peak is about the landing force + 0.9 N per mm/s).
+      ``1.5 landing_force_n / landing_speed_m_s``), so whether the peg enters or lands on
+      the rim it arrives at about ``landing_speed_m_s`` and cannot push harder than the
+      landing force plus the impact (the arm's effective mass along z at the hole is ~9 kg:
+      the 10 ms peak is about the landing force + 0.9 N per mm/s).
       All phases command the hole axis decoupled (``inertia_shaping``), so the z motion
       does not push the tip sideways.
     * SEARCH (landed on the rim: ``−f_z > contact_force_n``): the hole axis (world z, the
@@ -287,7 +286,10 @@ class HybridPolicy(Policy):
             gate (DESCEND; the force must exceed ``contact_force_n`` so a rim landing starts
             SEARCH). Seed 11, the first 20 episodes per cell: rim landings at 14-15 mm/s,
             F10 16-17.5 N (they were impedance landings at ~21 mm/s, 23-27 N); 1 mm above
-            F10 <= 20 N 80 -> 100 %, median 1.46 -> 1.44 s.
+            F10 <= 20 N 80 -> 100 %, median 1.46 -> 1.44 s. Tried and reverted (round 7): a
+            landing at the speed that reaches 1 mm in one step (12 mm/s only on the last
+            step): seed 11, 1 mm below median 1.62 -> 1.52 s (20 episodes; 1.52 s over 100)
+            but one of 100 straight episodes landed on the rim at F10 24.3 N.
         max_lead_m: largest lead [m] of the z target below the measured tip near the surface.
         descend_gain [-], predict_s [s], correction_speed_m_s [m/s], descend_rotation_gain
             [-]: the DESCEND correction; gate_predict_s [s] (0.12: 1 mm below, seed 5, the
