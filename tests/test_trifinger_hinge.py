@@ -98,7 +98,7 @@ def test_nudge_legs_end_on_the_arc_about_the_line():
     hinge = hinge_error(tips, rotation, goal)
     err, d, mid = hinge
     tip, n = nudge_candidates(HALF_M, TIP_RADIUS_M, position, rotation, normals_local, *hinge)[0]
-    nudge = Nudge.plan(tip, n, position, rotation, HALF_M, hinge, 0.1, 0.03)
+    nudge = Nudge.plan(tip, n, position, rotation, HALF_M, hinge, 0.1, 0.4, 0.03)
     (above, _), (pre, _), (at, _), (turned, speed) = nudge.legs
     tip_w, n_w = position + rotation @ tip, rotation @ n
     np.testing.assert_allclose(at, tip_w)
@@ -118,10 +118,10 @@ def test_nudge_legs_end_on_the_arc_about_the_line():
 
 
 def _run(nudge, tip, rotation, errors, t_end, dt=0.001):
-    """Track the nudge's target exactly; ``errors(t, tip)`` is the goal error [rad]."""
+    """Track the nudge's target exactly; ``errors(t)`` is the goal error [rad]."""
     path, t = [tip.copy()], 0.0
     while t < t_end:
-        target = nudge.update(t, tip, rotation, errors(t, tip))
+        target = nudge.update(t, tip, rotation, errors(t))
         if target is None:
             return np.array(path), t
         tip = target[0].copy()
@@ -135,9 +135,9 @@ def test_nudge_visits_its_legs_in_order_and_stays_as_a_stop():
     rotation, position, tips, normals_local = _hung(rng)
     hinge = hinge_error(tips, rotation, pin.exp3(np.array([0.0, 0.0, 0.4])) @ rotation)
     tip, n = nudge_candidates(HALF_M, TIP_RADIUS_M, position, rotation, normals_local, *hinge)[0]
-    nudge = Nudge.plan(tip, n, position, rotation, HALF_M, hinge, 0.1, 0.03)
+    nudge = Nudge.plan(tip, n, position, rotation, HALF_M, hinge, 0.1, 0.4, 0.03)
     start = np.array([0.0, 0.1, 0.2])
-    path, ended = _run(nudge, start, rotation, lambda t, tip: 0.4 - 0.01 * t, 6.0)
+    path, ended = _run(nudge, start, rotation, lambda t: 0.4 - 0.01 * t, 6.0)
     assert ended is None  # the error fell: it never backs off
     assert not nudge.retracting
     hit = [int(np.argmin(np.linalg.norm(path - p, axis=1))) for p, _ in nudge.legs]
@@ -149,37 +149,23 @@ def test_nudge_visits_its_legs_in_order_and_stays_as_a_stop():
     assert len(path) - hit[-1] > 1500
 
 
-def test_nudge_backs_off_when_its_push_makes_the_error_grow():
-    """Once the tip is at the face, an error NUDGE_WORSE_RAD past the best since then: the
-    tip backs off the face (1 cm along its normal) and the nudge ends. Before the tip is at
-    the face, the same growth (the cuboid's own swing) is no reason to give up."""
+def test_nudge_backs_off_when_the_error_grows():
     rng = np.random.default_rng(5)
     rotation, position, tips, normals_local = _hung(rng)
     hinge = hinge_error(tips, rotation, pin.exp3(np.array([0.0, 0.0, 0.4])) @ rotation)
     tip, n = nudge_candidates(HALF_M, TIP_RADIUS_M, position, rotation, normals_local, *hinge)[0]
-    face = position + rotation @ tip
-    worse = 0.3 + 1.5 * NUDGE_WORSE_RAD
+    nudge = Nudge.plan(tip, n, position, rotation, HALF_M, hinge, 0.1, 0.4, 0.03)
+    t_worse = 1.0
 
-    def on_the_way(t, at):  # grows while the tip is still off the face (0.2-0.6 s)
-        return worse if 0.2 < t < 0.6 else 0.3
+    def errors(t):  # falls to 0.3, then grows past best + NUDGE_WORSE_RAD at t_worse
+        return 0.3 if t < t_worse else 0.3 + 1.5 * NUDGE_WORSE_RAD
 
-    nudge = Nudge.plan(tip, n, position, rotation, HALF_M, hinge, 0.1, 0.03)
-    start = face + np.array([0.0, 0.0, 0.05])
-    _, ended = _run(nudge, start, rotation, on_the_way, 4.0)
-    assert ended is None and not nudge.retracting
-    reached: dict = {}
-
-    def after_face(t, at):  # grows 0.3 s after the tip reached the face
-        if "t" not in reached and np.linalg.norm(at - face) < 1e-6:
-            reached["t"] = t
-        return worse if "t" in reached and t > reached["t"] + 0.3 else 0.3
-
-    nudge = Nudge.plan(tip, n, position, rotation, HALF_M, hinge, 0.1, 0.03)
-    path, ended = _run(nudge, start, rotation, after_face, 6.0)
-    assert nudge.retracting and ended is not None and ended > reached["t"] + 0.3
+    path, ended = _run(nudge, position + rotation @ tip, rotation, errors, 5.0)
+    assert nudge.retracting and ended is not None and ended > t_worse
+    k = int(round(t_worse / 0.001))
+    at = path[k]  # the tip when it gave up
+    np.testing.assert_allclose(path[-1], at + NUDGE_CLEARANCE_M * (rotation @ n), atol=1e-12)
     assert nudge.best_rad == pytest.approx(0.3)
-    k = int(round((reached["t"] + 0.3) / 0.001)) + 1  # the tip when it gave up
-    np.testing.assert_allclose(path[-1], path[k] + NUDGE_CLEARANCE_M * (rotation @ n), atol=1e-9)
 
 
 def test_roll_options_set_it_down_face_up_with_a_goal_hinge():

@@ -942,6 +942,7 @@ class TriFingerSystem:
                 self.ctrl.object_half_sizes,
                 hinge,
                 self.gains.tip_speed_mps,
+                self._goal_error(),
                 _ABOVE_M,
             )
             self.ctrl.tip_tasks[k].controller = PD(self.gains.tip_kp, self.gains.tip_kd, dim=3)

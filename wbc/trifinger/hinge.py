@@ -72,7 +72,6 @@ ROLL_HEIGHT_M = 0.04  #: the centre's height while it rolls [m]
 MAX_ROLLS = 2  #: at most this many rolls onto another long face per episode
 
 _Z = np.array([0.0, 0.0, 1.0])
-_AT_FACE_LEG = 2  # the nudge's leg that ends on the face (after above and the pre-push point)
 
 
 def hinge_options(
@@ -227,15 +226,14 @@ class Nudge:
 
     Attributes:
         legs: (end point (3,) [m], speed [m/s]) of each leg, in order.
-        best_rad: the smallest orientation error to the goal [rad] since the tip reached the
-            face (inf before).
+        best_rad: the smallest orientation error to the goal seen so far [rad].
         retracting: the nudge was given up; the tip backs off the face.
     """
 
-    def __init__(self, legs, normal_local: np.ndarray):
+    def __init__(self, legs, normal_local: np.ndarray, error_rad: float):
         self.legs = [(np.asarray(p, dtype=float), float(s)) for p, s in legs]
         self.normal_local = np.asarray(normal_local, dtype=float)
-        self.best_rad = np.inf
+        self.best_rad = float(error_rad)
         self.retracting = False
         self._leg = -1
         self._traj: MinJerk | None = None
@@ -250,6 +248,7 @@ class Nudge:
         half: np.ndarray,
         hinge: tuple[float, np.ndarray, np.ndarray],
         speed_mps: float,
+        error_rad: float,
         above_m: float,
     ) -> Nudge:
         """The legs of a nudge at the face point ``tip_local`` (normal ``normal_local``,
@@ -258,7 +257,7 @@ class Nudge:
         the object's top), down to it (:data:`NUDGE_CLEARANCE_M` off the face) at
         ``speed_mps``, onto the face at 0.05 m/s, then along the arc that turns the face point
         (:data:`NUDGE_PRESS_M` inside it) about the hinge line by its error at 0.02 m/s.
-        ``hinge``: :func:`hinge_error`."""
+        ``hinge``: :func:`hinge_error`; ``error_rad``: the orientation error to the goal now."""
         err, d, mid = hinge
         tip_w = position + rotation @ tip_local
         n_w = rotation @ normal_local
@@ -267,19 +266,15 @@ class Nudge:
         above = np.r_[pre[:2], max(pre[2], top + above_m)]
         turned = mid + pin.exp3(d * err) @ (tip_w - NUDGE_PRESS_M * n_w - mid)
         legs = [(above, speed_mps), (pre, speed_mps), (tip_w, 0.05), (turned, 0.02)]
-        return cls(legs, normal_local)
+        return cls(legs, normal_local, error_rad)
 
     def update(self, t: float, tip: np.ndarray, rotation: np.ndarray, error_rad: float):
         """The fingertip target at time ``t`` [s] for the tip now at ``tip`` [m], the cuboid
         at ``rotation`` and ``error_rad`` [rad] off the goal: (p, v, a) (3,) each, or None
         once the nudge has backed off the face."""
+        self.best_rad = min(self.best_rad, error_rad)
         traj = self._traj
-        # judged only from the moment the tip is at the face: on the way there the cuboid's
-        # own swing (a few deg) is no reason to give up
-        pushing = self._leg >= _AT_FACE_LEG
-        if pushing:
-            self.best_rad = min(self.best_rad, error_rad)
-        if pushing and not self.retracting and error_rad > self.best_rad + NUDGE_WORSE_RAD:
+        if not self.retracting and error_rad > self.best_rad + NUDGE_WORSE_RAD:
             # the push turned (or slid) it further off: off the face
             self.retracting, self._leg = True, len(self.legs)
             away = tip + NUDGE_CLEARANCE_M * (rotation @ self.normal_local)
