@@ -261,10 +261,11 @@ class TriFingerController:
             Near 1e14 (a grasp going bad: a finger sliding off a face) daqp and proxqp both
             fail; the QP is still feasible, and the rescue solves it exactly. But on the
             cuboid the safe fallback torque, and the Reset that _FALLBACK_TICKS of it in a
-            row trigger, did better than carrying on with the exact solution: with the
-            rescue, level 4 on 20 goals went from a mean of 0.099 to 0.144 (of the 5 goals
-            with such ticks, one better, 0.27 -> 0.11, four worse, two of them 0.06 -> 0.45
-            and 0.07 -> 0.64 after drops), and at level 3 goal 9 went from 0.001 to 0.127.
+            row trigger, did better than carrying on with the exact solution: level 4 on 20
+            goals, the same code otherwise, mean 0.099 without the rescue, 0.144 with it (of
+            the 7 goals with such ticks, two better, 0.10 -> 0.08 and 0.27 -> 0.11, five
+            worse, two of them 0.06 -> 0.45 and 0.07 -> 0.64 after drops); level 3 goal 9
+            0.001 without, 0.127 with it.
 
     Use: each tick set the references with :meth:`set_free_targets` (no contact) or
     :meth:`set_grasp_references` (after :meth:`grasp`), then :meth:`solve`.
