@@ -251,8 +251,8 @@ class HybridPolicy(Policy):
       the rim it arrives at about ``landing_speed_m_s`` and cannot push harder than the
       landing force plus the impact (the arm's effective mass along z at the hole is ~9 kg:
       the 10 ms peak is about the landing force + 0.9 N per mm/s).
-      All phases command the hole axis decoupled (``inertia_shaping``), so the z motion
-      does not push the tip sideways.
+      With ``inertia_shaping`` (off by default) all phases command the hole axis
+      decoupled, so the z motion does not push the tip sideways.
     * SEARCH (landed on the rim: ``−f_z > contact_force_n``): the hole axis (world z, the
       hole's axis) is force controlled at ``push_force_n`` down; laterally the set-point
       correction continues plus a Lissajous search of amplitude ``search_amplitude_m``.
@@ -350,7 +350,10 @@ class HybridPolicy(Policy):
             the first 20 episodes, off -> on: 1 mm straight 1.45 -> 1.12 s (F10 max 16.7 ->
             2.2 N, no rim landing), above 1.36 -> 1.22 s, below 1.75 -> 1.62 s (gate hover
             0.25 -> 0.1 s), 0.5 mm above 1.73 -> 1.52 s, below 2.00 -> 1.82 s; all 100 %,
-            F10 max 19.5 N.
+            F10 max 19.5 N. Off by default: over the 900 episodes of the table (100 per
+            cell, seed 11) it is faster (1 mm medians 1.22 / 1.32 / 1.62 s against 1.45 /
+            1.43 / 1.65 s off), all succeed, but one episode (0.5 mm below) lands at
+            F10 22.3 N, where off keeps all 900 within 20 N (largest 18 N).
         align_fraction: the gate's lateral tolerance, fraction of the per-side clearance
             (0.5 as 0.8 at 1 mm below, seed 5, 10 episodes: one rim landing at 29 N, released
             aligned but still moving sideways ~4 mm/s).
@@ -409,7 +412,7 @@ class HybridPolicy(Policy):
         free_tilt_phases: tuple[str, ...] = (),
         tilt_damping: float = 1.0,
         friction_compensation: bool = True,
-        inertia_shaping: bool = True,
+        inertia_shaping: bool = False,
         landing_force_n: float = 5.0,
         landing_speed_m_s: float = 0.012,
         transfer_feedforward_s: float = 0.15,
