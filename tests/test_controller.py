@@ -163,9 +163,17 @@ def test_backup_solver_takes_over_when_the_main_one_fails(monkeypatch):
     res = ctrl.solve(panda_q(), np.zeros(7))
     assert res.found and not res.fallback
     assert res.levels[0].status == "PROXQP_MAX_ITER_REACHED; backup daqp: solved"
-    reference = _ctrl(backup_solver=None)  # built after the patch: no backup, so it falls back
+    # built after the patch: no backup, the Jacobi-scaled rescue solves it
+    rescued = _ctrl(backup_solver=None).solve(panda_q(), np.zeros(7))
+    assert rescued.found and not rescued.fallback
+    assert rescued.levels[0].status == (
+        "PROXQP_MAX_ITER_REACHED; rescue daqp: solved (Jacobi-scaled)"
+    )
+    # neither backup nor rescue: it falls back to the safe torque
+    reference = _ctrl(backup_solver=None, rescue_solver=None)
     res2 = reference.solve(panda_q(), np.zeros(7))
     assert not res2.found and res2.fallback
     monkeypatch.undo()
     exact = _ctrl().solve(panda_q(), np.zeros(7))
     np.testing.assert_allclose(res.tau, exact.tau, atol=1e-5)
+    np.testing.assert_allclose(rescued.tau, exact.tau, atol=1e-5)
