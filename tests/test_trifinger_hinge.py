@@ -117,6 +117,16 @@ def test_nudge_legs_end_on_the_arc_about_the_line():
     assert speed == 0.02
 
 
+def _planned_nudge(seed):
+    """A hung cuboid 0.4 rad off about its line and the nudge at its best push point:
+    (rotation, position, tip (object frame), face normal, Nudge)."""
+    rotation, position, tips, normals_local = _hung(np.random.default_rng(seed))
+    hinge = hinge_error(tips, rotation, pin.exp3(np.array([0.0, 0.0, 0.4])) @ rotation)
+    tip, n = nudge_candidates(HALF_M, TIP_RADIUS_M, position, rotation, normals_local, *hinge)[0]
+    nudge = Nudge.plan(tip, n, position, rotation, HALF_M, hinge, 0.1, 0.4, 0.03)
+    return rotation, position, tip, n, nudge
+
+
 def _run(nudge, tip, rotation, errors, t_end, dt=0.001):
     """Track the nudge's target exactly; ``errors(t)`` is the goal error [rad]."""
     path, t = [tip.copy()], 0.0
@@ -131,11 +141,7 @@ def _run(nudge, tip, rotation, errors, t_end, dt=0.001):
 
 
 def test_nudge_visits_its_legs_in_order_and_stays_as_a_stop():
-    rng = np.random.default_rng(3)
-    rotation, position, tips, normals_local = _hung(rng)
-    hinge = hinge_error(tips, rotation, pin.exp3(np.array([0.0, 0.0, 0.4])) @ rotation)
-    tip, n = nudge_candidates(HALF_M, TIP_RADIUS_M, position, rotation, normals_local, *hinge)[0]
-    nudge = Nudge.plan(tip, n, position, rotation, HALF_M, hinge, 0.1, 0.4, 0.03)
+    rotation, position, tip, n, nudge = _planned_nudge(3)
     start = np.array([0.0, 0.1, 0.2])
     path, ended = _run(nudge, start, rotation, lambda t: 0.4 - 0.01 * t, 6.0)
     assert ended is None  # the error fell: it never backs off
@@ -150,11 +156,7 @@ def test_nudge_visits_its_legs_in_order_and_stays_as_a_stop():
 
 
 def test_nudge_backs_off_when_the_error_grows():
-    rng = np.random.default_rng(5)
-    rotation, position, tips, normals_local = _hung(rng)
-    hinge = hinge_error(tips, rotation, pin.exp3(np.array([0.0, 0.0, 0.4])) @ rotation)
-    tip, n = nudge_candidates(HALF_M, TIP_RADIUS_M, position, rotation, normals_local, *hinge)[0]
-    nudge = Nudge.plan(tip, n, position, rotation, HALF_M, hinge, 0.1, 0.4, 0.03)
+    rotation, position, tip, n, nudge = _planned_nudge(5)
     t_worse = 1.0
 
     def errors(t):  # falls to 0.3, then grows past best + NUDGE_WORSE_RAD at t_worse
