@@ -28,6 +28,7 @@ __all__ = [
     "simulate_ik",
     "fingertip_contacts",
     "skew",
+    "frame_terms",
 ]
 
 #: the Panda's "ready" posture [rad] (hand pointing down, far from every joint limit)
@@ -159,3 +160,19 @@ def fingertip_contacts(robot: RobotModel, q: np.ndarray, *, mu: float = 0.8, fac
 def skew(r: np.ndarray) -> np.ndarray:
     """``[r]×`` (3, 3)."""
     return np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
+
+
+def frame_terms(robot: RobotModel, frame: str, q: np.ndarray, v: np.ndarray):
+    """Independent of the controller, from Pinocchio: the frame's Jacobian J (6, nv,
+    LOCAL_WORLD_ALIGNED), its classical acceleration drift J̇v (6,), the mass matrix M
+    (symmetric) and the frame's pose."""
+    model, data = robot.model, robot.model.createData()
+    pin.computeAllTerms(model, data, q, v)
+    pin.forwardKinematics(model, data, q, v, np.zeros(model.nv))
+    pin.updateFramePlacements(model, data)
+    fid = robot.frame_id(frame)
+    lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+    J = pin.getFrameJacobian(model, data, fid, lwa)
+    drift = pin.getFrameClassicalAcceleration(model, data, fid, lwa).vector
+    M = np.triu(data.M) + np.triu(data.M, 1).T
+    return J, drift, M, data.oMf[fid].copy()

@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
-from helpers_models import PANDA_READY, panda
+from helpers_models import PANDA_READY, frame_terms, panda
 
 from wbc import InvalidInput, InvalidShape, WholeBodyController
 from wbc.tasks import CartesianImpedanceTask, HybridForcePositionTask, PostureTask
@@ -29,17 +29,9 @@ Z_ONLY = np.array([0, 0, 1, 0, 0, 0], dtype=bool)
 
 def _terms(robot, q, v):
     """J (LWA), J̇v (classical), Λ (6×6), hand pose, from Pinocchio."""
-    model, data = robot.model, robot.model.createData()
-    pin.computeAllTerms(model, data, q, v)
-    pin.forwardKinematics(model, data, q, v, np.zeros(model.nv))
-    pin.updateFramePlacements(model, data)
-    fid = robot.frame_id(HAND)
-    lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-    J = pin.getFrameJacobian(model, data, fid, lwa)
-    drift = pin.getFrameClassicalAcceleration(model, data, fid, lwa).vector
-    M = np.triu(data.M) + np.triu(data.M, 1).T
+    J, drift, M, pose = frame_terms(robot, HAND, q, v)
     Lam = np.linalg.inv(J @ np.linalg.solve(M, J.T) + 1e-6 * np.eye(6))
-    return J, drift, 0.5 * (Lam + Lam.T), data.oMf[fid].copy()
+    return J, drift, 0.5 * (Lam + Lam.T), pose
 
 
 def _solve(task, robot, q, v):

@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
-from helpers_models import PANDA_READY, panda, simulate
+from helpers_models import PANDA_READY, frame_terms, panda, simulate
 
 from wbc import Formulation, InvalidInput, InvalidShape, StructureError, WholeBodyController
 from wbc.impedance import CartesianImpedance, critical_damping
@@ -28,16 +28,7 @@ DT = 1e-3
 
 def _terms(robot, q, v):
     """Independent J (LWA), J̇v (classical), M, pose of the hand."""
-    model, data = robot.model, robot.model.createData()
-    pin.computeAllTerms(model, data, q, v)
-    pin.forwardKinematics(model, data, q, v, np.zeros(model.nv))
-    pin.updateFramePlacements(model, data)
-    fid = robot.frame_id(HAND)
-    lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-    J = pin.getFrameJacobian(model, data, fid, lwa)
-    drift = pin.getFrameClassicalAcceleration(model, data, fid, lwa).vector
-    M = np.triu(data.M) + np.triu(data.M, 1).T
-    return J, drift, M, data.oMf[fid].copy()
+    return frame_terms(robot, HAND, q, v)
 
 
 def _pose_error(target: pin.SE3, pose: pin.SE3) -> np.ndarray:
