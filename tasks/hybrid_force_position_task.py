@@ -28,6 +28,16 @@ class HybridForcePositionTask(CartesianImpedanceTask):
     ``decoupled_axes`` (task axes) the inertia-shaped ``J q̈ = Λ_d⁻¹ F`` (e.g. a decoupled
     force axis and the position axes do not accelerate each other).
 
+    **Approach field** (:meth:`set_approach`, off by default): on a force-controlled task z
+    axis the damping acts on the velocity relative to ``v_ref = −min(h / τ, v_max)``, with
+    ``h ≥ 0`` the frame's height above the plane ``z_task = plane`` (zero below it), i.e.
+    ``… − d_f (ż_task − v_ref)``. Far from the plane the frame comes down at up to ``v_max``
+    faster than the force term alone drives it, and the extra speed fades as ``h/τ`` to zero
+    at the plane, so a contact there is made at the force term's speed (``≈ 1.5 |f*| / d_f`` in
+    free space) whenever the 10 Hz command that set it came. With ``d_f`` large against the
+    axis' mass (``m / d_f`` ≪ τ) the frame follows ``v_ref``; from a height ``h₀`` it reaches
+    the plane in about ``τ ln(1 + h₀ / (v_f τ))``, ``v_f`` the force term's speed.
+
     Args:
         frame: the controlled frame (e.g. the peg tip).
         position_axes: 6 booleans [x, y, z, rx, ry, rz] in task axes; False = force controlled.
@@ -65,6 +75,7 @@ class HybridForcePositionTask(CartesianImpedanceTask):
         self._force_integral = ClippedIntegral(6, force_integral_limit)
         self.force_target = np.zeros(6)
         self.measured = np.zeros(6)
+        self.approach: tuple[float, float, float] | None = None  # (plane, τ, v_max)
 
     def set_position_axes(self, position_axes) -> None:
         sel = np.asarray(position_axes, dtype=bool)
@@ -82,6 +93,51 @@ class HybridForcePositionTask(CartesianImpedanceTask):
         """Desired wrench the robot applies on the environment (6,) [N; N·m], task axes."""
         w = self._vector(wrench_task, 6, "force target")
         self.force_target = w
+
+    def set_approach(
+        self,
+        plane_m: float | None,
+        time_constant_s: float = 0.1,
+        max_speed_m_s: float = 0.03,
+    ) -> None:
+        """Turn the approach field (class docstring) on toward the plane ``z_task = plane_m``
+        [m], or off with ``plane_m=None``. Nothing changes on an error.
+
+        Raises:
+            InvalidInput: a task with local rows, a non-finite plane, a time constant ≤ 0 or a negative or non-finite
+                maximum speed (the message names the value).
+        """
+        if plane_m is None:
+            self.approach = None
+            return
+        if self.local:
+            raise InvalidInput(f"task {self.name!r}: the approach field needs world-aligned rows")
+        values = {"plane_m": plane_m, "time_constant_s": time_constant_s}
+        values["max_speed_m_s"] = max_speed_m_s
+        for what, value in values.items():
+            if not np.isfinite(value):
+                raise InvalidInput(
+                    f"task {self.name!r} approach: {what} must be finite, got {value}"
+                )
+        if time_constant_s <= 0.0:
+            raise InvalidInput(
+                f"task {self.name!r} approach: time_constant_s must be > 0 s, got {time_constant_s}"
+            )
+        if max_speed_m_s < 0.0:
+            raise InvalidInput(
+                f"task {self.name!r} approach: max_speed_m_s must be ≥ 0 m/s, got {max_speed_m_s}"
+            )
+        self.approach = (float(plane_m), float(time_constant_s), float(max_speed_m_s))
+
+    def approach_velocity(self) -> np.ndarray:
+        """The approach field's reference velocity (6,) in task axes (zero when off)."""
+        v_ref = np.zeros(6)
+        if self.approach is not None:
+            plane, tau, v_max = self.approach
+            position = self.target.translation - self.error[:3]  # world (6-D, world-aligned)
+            height = max(float(self.task_rotation[:, 2] @ position) - plane, 0.0)
+            v_ref[2] = -min(height / tau, v_max)
+        return v_ref
 
     def set_measured_wrench(self, wrench_world) -> None:
         """Measured wrench the robot applies on the environment (6,), world axes [N; N·m]."""
@@ -125,7 +181,7 @@ class HybridForcePositionTask(CartesianImpedanceTask):
             self.force_target
             + self.force_gain * f_err
             + self.force_integral_gain * f_int
-            - self.force_damping * xdot_task
+            - self.force_damping * (xdot_task - self.approach_velocity())
         )
         S = self.selection
         return Rt @ (S * F_pos + (1.0 - S) * F_force)

@@ -69,9 +69,10 @@ def test_stiffness_change_keeps_the_torque_continuous(system):
 
 
 def test_hybrid_inserts_at_1mm_from_a_straight_start(system, geometry):
-    """Measured: in 1.04 s without touching the rim (10 ms-averaged peak 8.4 N; 1.22 s and
-    0.2 N with the inertia shaping on, 1.40 s and 7.7 N without the friction compensation):
-    the peg enters the 1 mm clearance directly."""
+    """Measured with the defaults (inertia shaping, the landing's approach field): in 1.07 s
+    without touching the rim (10 ms-averaged peak 0.25 N; before the shaping was on by
+    default 1.04 s and 8.4 N, 1.40 s and 7.7 N without the friction compensation): the peg
+    enters the 1 mm clearance directly."""
     start = sample_start("straight", geometry, np.random.default_rng(0))
     system.seed_noise(0)
     policy = make_policy("hybrid", geometry)
@@ -87,7 +88,8 @@ def test_hybrid_inserts_at_1mm_from_below_the_surface(system, geometry):
     """Below the base's surface beside it: rise first, then across, then down (measured with
     the friction compensation, the transfer feed-forward and the force-controlled landing:
     1.45 s straight into the hole, 10 ms-averaged peak 9.8 N; with the inertia shaping on
-    1.52 s, 0.7 N, touching nothing; round 5: 1.66 s, 11.0 N)."""
+    1.52 s, 0.7 N, touching nothing; round 5: 1.66 s, 11.0 N; the defaults now (shaping,
+    the one-step rise prediction, the landing's approach field): 1.38 s, 0.7 N)."""
     rng = np.random.default_rng([0, 10, SCENARIOS.index("below")])  # the table's first start
     start = sample_start("below", geometry, rng)
     assert start[0][2] < geometry.surface_z
@@ -97,7 +99,7 @@ def test_hybrid_inserts_at_1mm_from_below_the_surface(system, geometry):
     assert result.success, result
     assert policy.history[:2] == [HybridPhase.RISE, HybridPhase.TRANSFER]
     assert HybridPhase.INSERT in policy.history
-    assert result.time_s < 2.5
+    assert result.time_s < 2.0
     assert result.peak_force_10ms_n < 20.0
 
 

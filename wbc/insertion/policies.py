@@ -35,7 +35,14 @@ import pinocchio as pin
 
 from wbc.errors import InvalidInput
 
-from .system import INTEGRAL_GAIN_MAX, STIFFNESS_MAX, Command, InsertionSystem, Observation
+from .system import (
+    INTEGRAL_GAIN_MAX,
+    STIFFNESS_MAX,
+    Approach,
+    Command,
+    InsertionSystem,
+    Observation,
+)
 
 __all__ = [
     "HoleGeometry",
@@ -224,7 +231,11 @@ class HybridPolicy(Policy):
 
     * RISE (start below ``surface + clear_height_m`` and not over the hole): the target goes
       straight up to the clearance height (the target ``rise_overshoot_m`` above that path,
-      so the spring pulls harder); sideways motion starts once the tip is above 0.6 of it.
+      so the spring pulls harder); sideways motion starts once the tip is above 0.6 of it, or
+      above a quarter of it and predicted (one step at its rising speed) to reach it: the
+      rise's speed then carries the tip up while it already moves (seed 11, 1 mm below, 20
+      episodes: RISE 0.3 -> 0.2 s; waiting for 0.6 of the height it overshot to ~30 mm and
+      the descent had 20 mm more to go).
     * TRANSFER: a straight line to the point above the hole at the transfer height (the start
       height, at least the clearance height), at ``transfer_speed_m_s`` braking at
       ``transfer_decel_m_s2``, aimed ``transfer_lead_m`` past the hole along the way of
@@ -250,8 +261,14 @@ class HybridPolicy(Policy):
       ``1.5 landing_force_n / landing_speed_m_s``), so whether the peg enters or lands on
       the rim it arrives at about ``landing_speed_m_s`` and cannot push harder than the
       landing force plus the impact (the arm's effective mass along z at the hole is ~9 kg:
-      the 10 ms peak is about the landing force + 0.9 N per mm/s).
-      With ``inertia_shaping`` (off by default) all phases command the hole axis
+      the 10 ms peak is about the landing force + 0.9 N per mm/s). The gate, which looks one
+      step ahead, often releases 4-6 mm above the surface; at that speed the landing took
+      0.3-0.4 s. So it brakes at 1 kHz (``landing_time_constant_s``): an approach field
+      (:class:`~wbc.insertion.system.Approach`) lets the force-controlled axis come down up
+      to ``contact_speed_m_s`` faster, the extra fading as ``h / τ`` to zero at
+      ``landing_plane_m`` above the surface, so it still reaches the surface at about
+      ``landing_speed_m_s`` (landing from 6 mm: 0.4 -> 0.2 s).
+      With ``inertia_shaping`` (on by default) all phases command the hole axis
       decoupled, so the z motion does not push the tip sideways.
     * SEARCH (landed on the rim: ``−f_z > contact_force_n``): the hole axis (world z, the
       hole's axis) is force controlled at ``push_force_n`` down; laterally the set-point
@@ -261,7 +278,9 @@ class HybridPolicy(Policy):
       force controlled to zero moment, ``free_tilt_phases``).
 
     Args:
-        clear_height_m: tip height above the surface for sideways motion [m].
+        clear_height_m: tip height above the surface for sideways motion [m]. 8 mm with the
+            shaping (12 mm before; 1 mm below, seed 11, 20 episodes: median 1.53 -> 1.48 s; 8
+            mm without the shaping: one rim landing at F10 39 N, 6 mm: five over 20 N).
         transfer_speed_m_s: target speed of RISE and TRANSFER [m/s]; transfer_decel_m_s2
             [m/s²]; transfer_lead_m [m]: see TRANSFER.
         descend_speed_m_s, contact_speed_m_s: target descent speed far from / near the surface
@@ -290,6 +309,11 @@ class HybridPolicy(Policy):
             landing at the speed that reaches 1 mm in one step (12 mm/s only on the last
             step): seed 11, 1 mm below median 1.62 -> 1.52 s (20 episodes; 1.52 s over 100)
             but one of 100 straight episodes landed on the rim at F10 24.3 N.
+        landing_time_constant_s [s] (None: off), landing_plane_m [m]: the landing's
+            approach field (see DESCEND). Seed 11, 20 episodes per cell, with the other
+            defaults: 1 mm medians straight / above / below 1.08 / 1.27 / 1.48 -> 1.03 / 1.18
+            / 1.38 s; F10 max over the 180 episodes 19.2 -> 18.7 N. With the plane at the
+            surface (0) the rim landings came at ~22 mm/s (F10 21.4 N at 1 mm above).
         max_lead_m: largest lead [m] of the z target below the measured tip near the surface.
         descend_gain [-], predict_s [s], correction_speed_m_s [m/s], descend_rotation_gain
             [-]: the DESCEND correction; gate_predict_s [s] (0.12: 1 mm below, seed 5, the
@@ -313,7 +337,8 @@ class HybridPolicy(Policy):
             not the failures at seed 2 (27/30 either way), so off (50) by default.
         correction_gain: set-point correction per step on SEARCH / INSERT and of the rotation
             [-] (0..1].
-        push_force_n: downward force on the rim [N]; insert_force_n: in the hole [N].
+        push_force_n: downward force on the rim [N]; insert_force_n: in the hole [N] (15:
+            INSERT 0.3 -> 0.2 s, F10 unchanged; 20 was no faster).
         contact_force_n: measured downward force [N] that signals a landing on the rim.
         search_amplitude_m: Lissajous amplitude [m] (default: the per-side clearance, ≥ 0.3 mm).
         inside_stiffness: lateral stiffness in the hole [N/m].
@@ -350,10 +375,11 @@ class HybridPolicy(Policy):
             the first 20 episodes, off -> on: 1 mm straight 1.45 -> 1.12 s (F10 max 16.7 ->
             2.2 N, no rim landing), above 1.36 -> 1.22 s, below 1.75 -> 1.62 s (gate hover
             0.25 -> 0.1 s), 0.5 mm above 1.73 -> 1.52 s, below 2.00 -> 1.82 s; all 100 %,
-            F10 max 19.5 N. Off by default: over the 900 episodes of the table (100 per
-            cell, seed 11) it is faster (1 mm medians 1.22 / 1.32 / 1.62 s against 1.45 /
-            1.43 / 1.65 s off), all succeed, but one episode (0.5 mm below) lands at
-            F10 22.3 N, where off keeps all 900 within 20 N (largest 18 N).
+            F10 max 19.5 N. Alone, over the 900 episodes of the table (100 per cell, seed
+            11), it was faster (1 mm medians 1.22 / 1.32 / 1.62 s against 1.45 / 1.43 /
+            1.65 s off), all succeeded, but one episode (0.5 mm below) landed at F10 22.3 N,
+            so it was off by default until the landing brakes at 1 kHz (the approach field);
+            on by default since (the table: README, ``benchmarks/results``).
         align_fraction: the gate's lateral tolerance, fraction of the per-side clearance
             (0.5 as 0.8 at 1 mm below, seed 5, 10 episodes: one rim landing at 29 N, released
             aligned but still moving sideways ~4 mm/s).
@@ -369,7 +395,7 @@ class HybridPolicy(Policy):
         self,
         geometry: HoleGeometry,
         *,
-        clear_height_m: float = 0.012,
+        clear_height_m: float = 0.008,
         transfer_speed_m_s: float = 0.3,
         transfer_decel_m_s2: float = 2.0,
         transfer_lead_m: float = 0.0,
@@ -396,7 +422,7 @@ class HybridPolicy(Policy):
         push_force_n: float = 3.0,
         push_damping: float = 150.0,
         contact_force_n: float = 3.5,
-        insert_force_n: float = 10.0,
+        insert_force_n: float = 15.0,
         insert_damping: float = 80.0,
         inside_stiffness: float = 150.0,
         search_amplitude_m: float | None = None,
@@ -412,9 +438,11 @@ class HybridPolicy(Policy):
         free_tilt_phases: tuple[str, ...] = (),
         tilt_damping: float = 1.0,
         friction_compensation: bool = True,
-        inertia_shaping: bool = False,
+        inertia_shaping: bool = True,
         landing_force_n: float = 5.0,
         landing_speed_m_s: float = 0.012,
+        landing_time_constant_s: float | None = 0.1,
+        landing_plane_m: float = 0.001,
         transfer_feedforward_s: float = 0.15,
         transfer_correction_speed_m_s: float = 0.02,
     ):
@@ -454,9 +482,12 @@ class HybridPolicy(Policy):
                 "straight_descend_gain": straight_descend_gain,
                 "descend_rotation_gain": descend_rotation_gain,
                 "rise_overshoot_m": rise_overshoot_m,
+                "landing_plane_m": landing_plane_m,
             },
             allow_zero=True,
         )
+        if landing_time_constant_s is not None:
+            require_finite({"landing_time_constant_s": landing_time_constant_s})
         if not 0.0 < insert_rotation_stiffness <= STIFFNESS_MAX[3]:
             raise InvalidInput(
                 f"insert_rotation_stiffness must be in (0, {STIFFNESS_MAX[3]}] N·m/rad, got "
@@ -509,6 +540,8 @@ class HybridPolicy(Policy):
         self.tilt_damping = float(tilt_damping)
         self.landing_force_n = float(landing_force_n)
         self.landing_speed_m_s = float(landing_speed_m_s)
+        self.landing_time_constant_s = landing_time_constant_s
+        self.landing_plane_m = float(landing_plane_m)
         self.transfer_feedforward_s = float(transfer_feedforward_s)
         self.transfer_correction_speed_m_s = float(transfer_correction_speed_m_s)
         self._speed_now = self.correction_speed_m_s
@@ -614,7 +647,12 @@ class HybridPolicy(Policy):
             self.path = _toward(self.path, top, self.transfer_step_m)
             self.target_position = self.path + np.r_[0.0, 0.0, self.rise_overshoot_m]
             self.target_rotation = g.goal.rotation.copy()
-            if height >= 0.6 * self.clear_height_m:
+            # sideways once the tip is up 0.6 of the way, or above a quarter of it and
+            # coming to the clearance height within one step (the rise's speed carries it on)
+            coming = height + POLICY_PERIOD_S * max(float(obs.velocity[2]), 0.0)
+            if height >= 0.6 * self.clear_height_m or (
+                height > 0.25 * self.clear_height_m and coming >= self.clear_height_m
+            ):
                 self._set_phase(HybridPhase.TRANSFER, obs)
         if self.phase is HybridPhase.TRANSFER:
             # aim past the hole by the expected friction lag along the way of travel (the
@@ -690,7 +728,16 @@ class HybridPolicy(Policy):
         self.target_rotation = self._aligned_rotation()
         if self.released:  # the landing: force controlled along the axis, at a set speed
             damping = 1.5 * self.landing_force_n / self.landing_speed_m_s
-            return self._force_command(_stiffness(STIFFNESS_MAX[0]), self.landing_force_n, damping)
+            command = self._force_command(
+                _stiffness(STIFFNESS_MAX[0]), self.landing_force_n, damping
+            )
+            if self.landing_time_constant_s is not None:
+                command.approach = Approach(
+                    g.surface_z + self.landing_plane_m,
+                    self.landing_time_constant_s,
+                    self.contact_speed_m_s,
+                )
+            return command
         target = pin.SE3(self.target_rotation, self.target_position.copy())
         return Command(target, _stiffness(STIFFNESS_MAX[0]))
 

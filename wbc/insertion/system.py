@@ -59,6 +59,7 @@ from wbc.tasks.hybrid_force_position_task import HybridForcePositionTask
 from wbc.tasks.posture_task import PostureTask
 
 __all__ = [
+    "Approach",
     "Command",
     "Observation",
     "InsertionSystem",
@@ -104,6 +105,23 @@ def _vector6(value, name: str) -> np.ndarray:
     return arr
 
 
+@dataclass(frozen=True)
+class Approach:
+    """The approach field of a force-controlled z axis (world): the damping acts on the
+    velocity relative to ``v_ref = −min(h / τ, v_max)``, ``h`` the tip's height above the plane
+    ``z = plane_z_m`` (zero below it).
+
+    Attributes:
+        plane_z_m: world height of the plane [m] (e.g. the base's surface).
+        time_constant_s: τ [s], > 0.
+        max_speed_m_s: v_max [m/s], ≥ 0.
+    """
+
+    plane_z_m: float
+    time_constant_s: float = 0.1
+    max_speed_m_s: float = 0.03
+
+
 @dataclass
 class Command:
     """What a 10 Hz policy sends to the 1 kHz controller.
@@ -123,6 +141,10 @@ class Command:
             (see :class:`InsertionSystem`). Off by default, so the PD / PID / variable-stiffness
             policies meet the friction the issue wants them to meet; the hybrid policy turns
             it on.
+        approach: None, or the approach field of the force-controlled z axis toward a plane
+            (:class:`Approach`; the peg tip's z damping acts on ``ż − v_ref(height)``, see
+            :class:`~wbc.tasks.hybrid_force_position_task.HybridForcePositionTask`): the
+            hybrid policy's landing brakes at 1 kHz as the tip nears the surface.
         decoupled_axes: (6,) bools, world axes: the peg-tip task's inertia shaping
             (:class:`~wbc.tasks.cartesian_impedance_task.CartesianImpedanceTask`): it commands
             ``J q̈ = Λ_d⁻¹ F``, ``Λ_d`` the task-space inertia with the cross terms of these
@@ -139,6 +161,7 @@ class Command:
     force_damping: np.ndarray = field(default_factory=lambda: np.full(6, FORCE_DAMPING))
     friction_compensation: bool = False
     decoupled_axes: np.ndarray = field(default_factory=lambda: np.zeros(6, dtype=bool))
+    approach: Approach | None = None
 
 
 @dataclass
@@ -428,6 +451,14 @@ class InsertionSystem:
         decoupled = np.asarray(command.decoupled_axes, dtype=bool)
         if decoupled.shape != (6,):
             raise InvalidShape("decoupled_axes", decoupled.shape, (6,))
+        if command.approach is not None and not isinstance(command.approach, Approach):
+            raise InvalidInput(
+                f"command approach must be an Approach or None, got {command.approach!r}"
+            )
+        if command.approach != self.command.approach:  # validates; the last check
+            a = command.approach
+            args = (None,) if a is None else (a.plane_z_m, a.time_constant_s, a.max_speed_m_s)
+            self.task.set_approach(*args)
         new_target = not _same_pose(command.target, self.command.target)
         if new_target:
             self._start_target = self.task.target.copy()
@@ -451,6 +482,7 @@ class InsertionSystem:
             force_damping,
             bool(command.friction_compensation),
             decoupled,
+            command.approach,
         )
 
     def step(self, command: Command | None = None) -> Observation:
