@@ -405,3 +405,26 @@ def test_level4_cuboid_episode():
     config = EpisodeConfig(object="cuboid", seconds=15.0, stop_when_held=False, record=False)
     result = run_episode(task, config)
     assert result.cost < 0.05, (result.cost, result.events)
+
+
+def test_level4_cuboid_passes_over_a_roll_that_rolls_a_contact_off():
+    """L4 goal 13: the first roll regrasp turns the line through its end-face contacts in
+    the hand far enough that a contact would roll more than ROLL_PAST_EDGE_M past its face's
+    edge (it did, and the cuboid dropped, 0.267); the system takes the next roll, whose
+    contacts stay on (0.042 in the run that added the check); with rolling_check off it
+    takes the first."""
+    from wbc.trifinger.hinge import ROLL_HEIGHT_M
+
+    system, task, _ = _cuboid_system(4, 13)
+    at = np.r_[task.start.position[:2], ROLL_HEIGHT_M]
+    system.rolling_check = False
+    system._make_primitives()
+    assert [p.kind for p in system.primitives] == ["turn"]
+    first_plan, first_end = system._hinge_plan, system.primitives[0].rotation
+    system.rolling_check = True
+    assert system._rolls_off(first_plan, 1, at, first_end)
+    system._make_primitives()
+    assert [p.kind for p in system.primitives] == ["turn"]
+    plan, end = system._hinge_plan, system.primitives[0].rotation
+    assert not system._rolls_off(plan, 1, at, end)
+    assert float(np.linalg.norm(pin.log3(end @ first_end.T))) > 0.1  # another roll

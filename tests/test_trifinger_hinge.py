@@ -7,17 +7,23 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from wbc.errors import InvalidInput
 from wbc.trifinger.benchmark import goal_set
 from wbc.trifinger.grasp import face_normals_local
 from wbc.trifinger.hinge import (
+    COMPENSATE_SHARE,
     NUDGE_CLEARANCE_M,
     NUDGE_PRESS_M,
     NUDGE_WORSE_RAD,
     Nudge,
+    compensated_contacts,
     hinge_error,
     hinge_options,
     nudge_candidates,
     roll_options,
+    rolling_shifts,
+    stays_on_faces,
+    swung_rotation,
 )
 from wbc.trifinger.primitives import level_rotation
 
@@ -213,3 +219,74 @@ def test_two_rolls_when_the_goal_needs_the_bottom_face_up():
         assert abs(end[2, 2]) < 1e-9  # the top face on a side
         assert hinge_options(HALF_M, TIP_RADIUS_M, end, position, goal) == []
         assert roll_options(HALF_M, TIP_RADIUS_M, end, position, goal)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_swung_rotation_keeps_the_line_and_leaves_a_turn_across_it(seed):
+    """The swung orientation differs from the start by a turn about the line only and from
+    the end by a turn across the line only."""
+    rng = np.random.default_rng(seed)
+    r0 = pin.exp3(rng.uniform(-np.pi, np.pi, 3) / 2)
+    r1 = pin.exp3(rng.uniform(-np.pi, np.pi, 3) / 2)
+    for axis in range(3):
+        swung = swung_rotation(axis, r0, r1)
+        np.testing.assert_allclose(swung[:, axis], r0[:, axis], atol=1e-12)
+        about_line = pin.log3(swung @ r0.T)
+        assert np.linalg.norm(np.cross(about_line, r0[:, axis])) < 1e-9
+        across = pin.log3(r1 @ swung.T)
+        assert abs(float(across @ r0[:, axis])) < 1e-9
+        assert np.linalg.norm(across) == pytest.approx(
+            np.arccos(np.clip(r0[:, axis] @ r1[:, axis], -1.0, 1.0)), abs=1e-9
+        )
+    np.testing.assert_allclose(swung_rotation(1, r0, r0), r0, atol=1e-15)
+    with pytest.raises(InvalidInput, match="axis must be 0, 1 or 2"):
+        swung_rotation(3, r0, r1)
+
+
+def test_rolling_shifts_of_tips_fixed_in_the_world_and_turning_with_the_object():
+    """A tip that keeps its orientation while the object turns by 0.5 rad about an axis in
+    the face plane rolls r * 0.5 across that axis (-r θ × n); about the face normal it only
+    spins; a tip turning with the object rolls nothing."""
+    r = 0.01
+    normals = np.array([[0.0, 1.0, 0.0], [0.0, -1.0, 0.0]])  # the end faces
+    still = np.stack([np.eye(3)] * 2)
+    r0 = np.eye(3)
+    yaw = pin.exp3(np.array([0.0, 0.0, 0.5]))
+    shifts = rolling_shifts(r, normals, r0, yaw, still, still)
+    np.testing.assert_allclose(shifts[0], [0.005, 0.0, 0.0], atol=1e-12)  # -r (0.5 z) × y
+    np.testing.assert_allclose(shifts[1], -shifts[0], atol=1e-12)  # the opposite face
+    spin = pin.exp3(np.array([0.0, 0.3, 0.0]))
+    np.testing.assert_allclose(rolling_shifts(r, normals, r0, spin, still, still), 0, atol=1e-15)
+    turning = np.stack([yaw] * 2)
+    np.testing.assert_allclose(rolling_shifts(r, normals, r0, yaw, still, turning), 0, atol=1e-15)
+
+
+def test_stays_on_faces_up_to_past_edge_m():
+    """End faces (x, z within 10 mm): a contact at 7 mm rolled by 6 mm is 3 mm past the edge:
+    on the face with a 4 mm allowance, off with 2 mm; the opposite contact rolls back."""
+    points = np.array([[0.007, -0.04, 0.0], [0.007, 0.04, 0.0]])
+    shift = np.array([0.006, 0.0, 0.0])
+    shifts = np.array([shift, -shift])
+    assert stays_on_faces(HALF_M, 1, points, shifts, 0.004)
+    assert not stays_on_faces(HALF_M, 1, points, shifts, 0.002)
+    assert stays_on_faces(HALF_M, 1, points, np.zeros((2, 3)), 0.0)
+    # along the long axis of the long faces there is room: 30 mm of roll on a 40 mm half
+    long_face = np.array([[0.01, 0.005, 0.0], [-0.01, 0.005, 0.0]])
+    roll = np.array([[0.0, 0.03, 0.0], [0.0, -0.03, 0.0]])
+    assert stays_on_faces(HALF_M, 0, long_face, roll, 0.0)
+    assert not stays_on_faces(HALF_M, 0, long_face, 1.5 * roll, 0.0)
+
+
+def test_compensated_contacts_roll_to_the_planned_points():
+    """Moved against the predicted rolling, the contacts roll onto the planned points (the
+    face's own axis and the tip centres along the normals kept); a shift past the faces is
+    clipped to COMPENSATE_SHARE of the half sizes."""
+    normals = np.array([[1.0, 0.0, 0.0], [-1.0, 0.0, 0.0]])  # the long faces ±x
+    points = np.array([[0.01, 0.004, 0.007], [-0.01, 0.004, 0.007]])
+    shifts = np.array([[0.0, 0.006, -0.0005], [0.0, -0.006, 0.0005]])
+    moved, tips = compensated_contacts(HALF_M, 0, points, normals, shifts, TIP_RADIUS_M)
+    np.testing.assert_allclose(moved + shifts, points, atol=1e-15)
+    np.testing.assert_allclose(tips, moved + TIP_RADIUS_M * normals, atol=1e-15)
+    far = np.array([[0.0, 0.0, -0.01], [0.0, 0.0, 0.01]])
+    moved, _ = compensated_contacts(HALF_M, 0, points, normals, far, TIP_RADIUS_M)
+    np.testing.assert_allclose(moved[:, 2], [COMPENSATE_SHARE * HALF_M[2], -0.003], atol=1e-15)

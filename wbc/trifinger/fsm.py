@@ -42,8 +42,11 @@ The cuboid at level 4 (everything gated on ``cuboid_l4``; the geometry in
 orientation and carry it to the goal; if no hinge is reachable where it lies, a regrasp first
 rolls it onto another long face and / or turns it about the vertical (put down 2 mm above the
 table); if no roll helps, a hinge with up to 80 deg of swing; else it is carried to the goal at
-the best yaw. Held at the goal more than 0.1 rad off about the hinge line, the resting finger
-nudges it.
+the best yaw. A hinge or roll whose fingertips would roll more than 10 mm past a face's edge
+as the line through them turns in the hand (the tips' frames from the fingers' IK at both
+ends, :func:`~wbc.trifinger.hinge.rolling_shifts`) is passed over, and a roll whose goal
+hinges all would is taken last; if every one would, the first after all. Held at the goal
+more than 0.1 rad off about the hinge line, the resting finger nudges it.
 
 Timeouts of every state, a dropped object (the fingertip sensors lose the object for
 ``drop_time_s``) or a lost grasp go back to Reset, which re-plans from the object's pose; so
@@ -52,6 +55,8 @@ it is held).
 """
 
 from __future__ import annotations
+
+from dataclasses import replace
 
 import numpy as np
 import pinocchio as pin
@@ -80,10 +85,14 @@ from .hinge import (
     NUDGES,
     ROLL_HEIGHT_M,
     Nudge,
+    compensated_contacts,
     hinge_error,
     hinge_options,
     nudge_candidates,
     roll_options,
+    rolling_shifts,
+    stays_on_faces,
+    swung_rotation,
 )
 from .primitives import (
     MinJerk,
@@ -223,6 +232,12 @@ class TriFingerSystem:
         #: the cuboid at level 4, hung at the goal: the resting finger nudges it about the
         #: hinge line towards the goal orientation (:meth:`_nudge`)
         self.nudge = True
+        #: the cuboid at level 4: no hinge or roll whose contacts roll off their faces
+        #: (:meth:`_rolls_off`)
+        self.rolling_check = True
+        #: the cuboid at level 4, a goal hinge: its contacts moved against their predicted
+        #: rolling (:meth:`_compensated`)
+        self.roll_compensation = False
         self.tip_velocities = np.zeros((3, 3))
         self.touch = np.zeros(3)
         self.t = 0.0
@@ -371,6 +386,14 @@ class TriFingerSystem:
                 Primitive("turn", np.r_[np.nan, np.nan, ROLL_HEIGHT_M], rolled, None, True)
             ]
             return
+        if self.rolling_check:
+            # every hinge and roll rolls a contact off its face: the first of them after all
+            self.rolling_check = False
+            try:
+                self._cuboid_l4_primitives()
+            finally:
+                self.rolling_check = True
+            return
         rotation = self._best_yaw(est.rotation)
         self.primitives = [Primitive("goal", self.goal.position, rotation, None, False)]
         via = self._cuboid_via()
@@ -420,9 +443,81 @@ class TriFingerSystem:
                 reach=reach,
                 reach_at_goal=None if reach is None else self._reach_fn(self.goal.position),
             )
-            if plan.unreachable == 0:
-                return plan
+            if plan.unreachable == 0 and not self._rolls_off(
+                plan, axis, self.goal.position, self.goal_rotation
+            ):
+                return self._compensated(plan, axis) if self.roll_compensation else plan
         return None
+
+    def _compensated(self, plan: GraspPlan, axis: int) -> GraspPlan:
+        """Cuboid L4, a goal hinge: ``plan`` with its contacts moved against the rolling
+        predicted on the way to the goal (:meth:`_rolling`,
+        :func:`~wbc.trifinger.hinge.compensated_contacts`), so that they arrive where the
+        hinge offset hangs it in the goal orientation; ``plan`` itself without the reach
+        check or if a moved tip would come closer to the table than the planned ones."""
+        if not self.reach_check:
+            return plan
+        est = self.estimator.estimate
+        shifts = self._rolling(plan, axis, self.goal.position, self.goal_rotation)
+        points, tips = compensated_contacts(
+            self.ctrl.object_half_sizes,
+            axis,
+            plan.points_local,
+            plan.normals_local,
+            shifts,
+            self.ctrl.tip_radius,
+        )
+        low = float(np.min((est.position + plan.tips_local @ est.rotation.T)[:, 2]))
+        if float(np.min((est.position + tips @ est.rotation.T)[:, 2])) < min(low, 0.014):
+            return plan
+        return replace(plan, points_local=points, tips_local=tips)
+
+    def _rolls_off(
+        self,
+        plan: GraspPlan,
+        axis: int,
+        position: np.ndarray,
+        rotation: np.ndarray,
+        start: tuple[np.ndarray, np.ndarray] | None = None,
+    ) -> bool:
+        """Cuboid L4: the contacts of the two-finger ``plan`` on the faces ±``axis`` would
+        roll off their faces (more than ROLL_PAST_EDGE_M past an edge) on the way from
+        ``start`` (position [m], rotation; default: where it is) to ``position`` [m],
+        ``rotation`` (:meth:`_rolling`). False without the reach check or with
+        rolling_check off."""
+        if not (self.rolling_check and self.reach_check):
+            return False
+        shifts = self._rolling(plan, axis, position, rotation, start)
+        return not stays_on_faces(self.ctrl.object_half_sizes, axis, plan.points_local, shifts)
+
+    def _rolling(
+        self,
+        plan: GraspPlan,
+        axis: int,
+        position: np.ndarray,
+        rotation: np.ndarray,
+        start: tuple[np.ndarray, np.ndarray] | None = None,
+    ) -> np.ndarray:
+        """Cuboid L4: how far (2, 3) [m] (object frame) the contacts of the two-finger
+        ``plan`` on the faces ±``axis`` roll on the way from ``start`` (position [m],
+        rotation; default: where it is) to ``position`` [m], ``rotation``
+        (:func:`~wbc.trifinger.hinge.rolling_shifts`; the tips' frames from the fingers' IK
+        at both ends, from the configuration now)."""
+        est = self.estimator.estimate
+        p0, r0 = (est.position, est.rotation) if start is None else start
+        f = list(plan.fingers)
+        rots = []
+        q = self._q
+        for at, r in ((np.asarray(p0), r0), (np.asarray(position), rotation)):
+            targets = self.tips.copy()
+            targets[f] = at + plan.tips_local @ r.T
+            q, _ = self._finger_reach.solve(q, targets)  # its data: the frames at q
+            oMf = self._finger_reach.data.oMf
+            rots.append(np.array([oMf[self._tip_ids[i]].rotation for i in f]))
+        swung = swung_rotation(axis, r0, rotation)
+        return rolling_shifts(
+            self.ctrl.tip_radius, plan.normals_local, swung, rotation, rots[0], rots[1]
+        )
 
     def _cuboid_roll(self) -> tuple[GraspPlan, np.ndarray] | None:
         """The cuboid at level 4 with no goal hinge where it lies: the first regrasp of
@@ -440,6 +535,8 @@ class TriFingerSystem:
             MAX_ROLLS - self._rolls,
         )
         reach = self._reach_now
+        at = np.r_[est.position[:2], ROLL_HEIGHT_M]
+        first = None
         for _, offset, end in options:
             plan = plan_hinge_grasp(
                 half,
@@ -451,9 +548,35 @@ class TriFingerSystem:
                 goal_rotation=end,
                 reach=reach,
             )
-            if plan.unreachable == 0:
-                return plan, end
-        return None
+            if plan.unreachable or self._rolls_off(plan, long, at, end):
+                continue
+            rest = np.r_[est.position[:2], float(np.abs(end[2]) @ half)]
+            if not self.rolling_check or self._hinges_roll_off(rest, end):
+                first = first or (plan, end)  # its goal hinges would all roll off
+                continue
+            return plan, end
+        return first
+
+    def _hinges_roll_off(self, position: np.ndarray, rotation: np.ndarray) -> bool:
+        """Cuboid L4: every goal hinge of :meth:`_hinge_options` for the cuboid resting at
+        ``position`` [m], ``rotation`` (the fingers as :func:`plan_hinge_grasp` assigns
+        them, reach not checked) rolls a contact off its face (:meth:`_rolls_off`)."""
+        for _, axis, offset in self._hinge_options(rotation, position):
+            plan = plan_hinge_grasp(
+                self.ctrl.object_half_sizes,
+                position,
+                rotation,
+                axis,
+                offset,
+                tip_radius=self.ctrl.tip_radius,
+                goal_position=self.goal.position,
+                goal_rotation=self.goal_rotation,
+            )
+            if not self._rolls_off(
+                plan, axis, self.goal.position, self.goal_rotation, (position, rotation)
+            ):
+                return False
+        return True
 
     def _move_to_turn_point(self, kind: str, rotation: np.ndarray) -> Primitive:
         """A placed primitive (``"carry"`` lifted, ``"centre"`` slid) that takes the object,

@@ -16,6 +16,13 @@ below it. The level-4 cuboid uses that swing to set its orientation:
   faces, offset towards the face that should come up, it rolls 90 deg about its long axis onto
   the next long face as it comes off the table (and may be turned up to 90 deg about the
   vertical), then is put down; the next grasp is the goal hinge.
+* **Rolling** (:func:`swung_rotation`, :func:`rolling_shifts`, :func:`stays_on_faces`): the
+  fingertips are spheres on fingers that turn them only as their joints go, so when the
+  line through them turns in the hand (across itself; its swing about itself only spins the
+  tips), they roll on the faces and the contacts move by the tip radius times the turn of
+  the object relative to the tip. On a 20 mm end face a ~80 deg turn rolled a contact
+  12 mm, over the edge: the drops of goals 13 and 19. The state machine rejects a hinge or
+  a roll whose contacts would roll more than :data:`ROLL_PAST_EDGE_M` past a face's edge.
 * **Nudge** (:func:`nudge_candidates`, :class:`Nudge`): at the goal, the contacts' friction
   holds the angle about the line, and the fingertips roll on the faces on the way, so the
   hinge is not quite where it was planned. If the cuboid hangs more than :data:`NUDGE_RAD` off
@@ -32,6 +39,8 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from wbc.errors import InvalidInput
+
 from .grasp import face_normals_local, hinge_offset
 from .primitives import MinJerk, level_rotation
 
@@ -46,10 +55,16 @@ __all__ = [
     "NUDGE_CLEARANCE_M",
     "NUDGE_PRESS_M",
     "ROLL_HEIGHT_M",
+    "ROLL_PAST_EDGE_M",
+    "COMPENSATE_SHARE",
     "MAX_ROLLS",
     "hinge_options",
     "roll_options",
     "hinge_error",
+    "swung_rotation",
+    "rolling_shifts",
+    "stays_on_faces",
+    "compensated_contacts",
     "nudge_candidates",
     "Nudge",
 ]
@@ -70,8 +85,95 @@ NUDGE_PRESS_M = 0.002  #: ... and pushes along an arc this far inside it [m]
 ROLL_RISE = 0.6  #: the roll hinge's up direction (1, 0, this) in the end face [-]
 ROLL_HEIGHT_M = 0.04  #: the centre's height while it rolls [m]
 MAX_ROLLS = 2  #: at most this many rolls onto another long face per episode
+#: the rolled contacts at most this far past a face's edge [m]: a 10 mm tip sphere slips
+#: off the edge 6.2 mm past it (the edge's normal then leaves the friction cone of μ 0.8),
+#: plus 4 mm of the prediction's error
+ROLL_PAST_EDGE_M = 0.010
+COMPENSATE_SHARE = 0.8  #: compensated contacts within this share of a face's half sizes
 
 _Z = np.array([0.0, 0.0, 1.0])
+
+
+def swung_rotation(axis: int, rotation0: np.ndarray, rotation1: np.ndarray) -> np.ndarray:
+    """The orientation (3, 3) on the way from ``rotation0`` to ``rotation1`` of an object
+    hung from a line along its body ``axis`` once it has swung about that line (the line
+    still as at ``rotation0``): ``rotation1`` turned back by the shortest turn of the line
+    from ``rotation0`` to ``rotation1``; from there to ``rotation1`` it turns across the
+    line only.
+
+    Raises:
+        InvalidInput: an axis not in (0, 1, 2).
+    """
+    if axis not in (0, 1, 2):
+        raise InvalidInput(f"axis must be 0, 1 or 2 (a body axis), got {axis!r}")
+    d0, d1 = rotation0[:, axis], rotation1[:, axis]
+    k = np.cross(d0, d1)
+    s = float(np.linalg.norm(k))
+    if s < 1e-12:
+        return np.asarray(rotation1, dtype=float).copy()
+    angle = float(np.arctan2(s, float(d0 @ d1)))
+    return pin.exp3(-angle * k / s) @ rotation1
+
+
+def rolling_shifts(
+    tip_radius: float,
+    normals_local: np.ndarray,
+    rotation0: np.ndarray,
+    rotation1: np.ndarray,
+    tip_rotations0: np.ndarray,
+    tip_rotations1: np.ndarray,
+) -> np.ndarray:
+    """How far spherical fingertips (``tip_radius`` [m]) on the faces of outward normals
+    ``normals_local`` (n, 3) roll (object frame, (n, 3) [m]) while the object turns from
+    ``rotation0`` to ``rotation1`` and the tips' frames from ``tip_rotations0`` to
+    ``tip_rotations1`` (n, 3, 3) (world): rolling without slipping, the contact moves by
+    ``r θ × n``, θ the turn of the tip relative to the object (object frame).
+
+    With the tips' frames from the fingers' kinematics this predicted the contacts' drift on
+    cuboid L4 goals 0 and 19 within 2-4 mm (up to 17 mm of drift; the tips held fixed in the
+    world instead: 8 mm off on goal 0)."""
+    out = np.empty((len(normals_local), 3))
+    for k, n in enumerate(np.asarray(normals_local, dtype=float)):
+        q0 = rotation0.T @ tip_rotations0[k]
+        q1 = rotation1.T @ tip_rotations1[k]
+        out[k] = tip_radius * np.cross(pin.log3(q1 @ q0.T), n)
+    return out
+
+
+def stays_on_faces(
+    half: np.ndarray,
+    axis: int,
+    points_local: np.ndarray,
+    shifts: np.ndarray,
+    past_edge_m: float = ROLL_PAST_EDGE_M,
+) -> bool:
+    """True if the contacts ``points_local`` (n, 3) [m] on the faces ±``axis`` of a box of
+    half sizes ``half`` [m], moved by ``shifts`` (n, 3) [m] (:func:`rolling_shifts`), stay
+    on their faces or at most ``past_edge_m`` [m] past their edges."""
+    others = [i for i in range(3) if i != axis]
+    moved = np.asarray(points_local, dtype=float) + np.asarray(shifts, dtype=float)
+    return bool(np.all(np.abs(moved[:, others]) <= np.asarray(half)[others] + past_edge_m))
+
+
+def compensated_contacts(
+    half: np.ndarray,
+    axis: int,
+    points_local: np.ndarray,
+    normals_local: np.ndarray,
+    shifts: np.ndarray,
+    tip_radius: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Contacts on the faces ±``axis`` (half sizes ``half`` [m]) moved against their
+    predicted rolling ``shifts`` (n, 3) [m] (:func:`rolling_shifts`), so that they roll to
+    ``points_local`` (n, 3) [m]; kept within :data:`COMPENSATE_SHARE` of the faces' half
+    sizes. Returns (contact points (n, 3) [m], tip centres (n, 3) [m]: points +
+    ``tip_radius`` · ``normals_local``), object frame."""
+    others = [i for i in range(3) if i != axis]
+    points = np.asarray(points_local, dtype=float) - np.asarray(shifts, dtype=float)
+    points[:, axis] = np.asarray(points_local, dtype=float)[:, axis]
+    limit = COMPENSATE_SHARE * np.asarray(half, dtype=float)[others]
+    points[:, others] = np.clip(points[:, others], -limit, limit)
+    return points, points + tip_radius * np.asarray(normals_local, dtype=float)
 
 
 def hinge_options(
