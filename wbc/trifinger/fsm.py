@@ -236,7 +236,10 @@ class TriFingerSystem:
         #: (:meth:`_rolls_off`)
         self.rolling_check = True
         #: the cuboid at level 4, a goal hinge: its contacts moved against their predicted
-        #: rolling (:meth:`_compensated`)
+        #: rolling (:meth:`_compensated`). Off: on the 20 level-4 goals mean 0.0702 ->
+        #: 0.0859 with it (goals 3 / 4 / 7 0.028 / 0.045 / 0.117 -> 0.012 / 0.021 / 0.027,
+        #: but 0 / 6 / 18 0.008 / 0.014 / 0.051 -> 0.027 / 0.026 / 0.087 and goal 2, after
+        #: drops, 0.060 -> 0.43); compensating only predicted rolls <= 8 mm: 0.0898
         self.roll_compensation = False
         self.tip_velocities = np.zeros((3, 3))
         self.touch = np.zeros(3)
