@@ -104,16 +104,19 @@ class HybridForcePositionTask(CartesianImpedanceTask):
         [m], or off with ``plane_m=None``. Nothing changes on an error.
 
         Raises:
-            InvalidInput: a task with local rows, a non-finite plane, a time constant ≤ 0 or a negative or non-finite
-                maximum speed (the message names the value).
+            InvalidInput: a task with local rows, a non-finite plane, a time constant ≤ 0 or
+                a negative or non-finite maximum speed (the message names the value).
         """
         if plane_m is None:
             self.approach = None
             return
         if self.local:
             raise InvalidInput(f"task {self.name!r}: the approach field needs world-aligned rows")
-        values = {"plane_m": plane_m, "time_constant_s": time_constant_s}
-        values["max_speed_m_s"] = max_speed_m_s
+        values = {
+            "plane_m": plane_m,
+            "time_constant_s": time_constant_s,
+            "max_speed_m_s": max_speed_m_s,
+        }
         for what, value in values.items():
             if not np.isfinite(value):
                 raise InvalidInput(
@@ -129,15 +132,14 @@ class HybridForcePositionTask(CartesianImpedanceTask):
             )
         self.approach = (float(plane_m), float(time_constant_s), float(max_speed_m_s))
 
-    def approach_velocity(self) -> np.ndarray:
-        """The approach field's reference velocity (6,) in task axes (zero when off)."""
-        v_ref = np.zeros(6)
-        if self.approach is not None:
-            plane, tau, v_max = self.approach
-            position = self.target.translation - self.error[:3]  # world (6-D, world-aligned)
-            height = max(float(self.task_rotation[:, 2] @ position) - plane, 0.0)
-            v_ref[2] = -min(height / tau, v_max)
-        return v_ref
+    def approach_speed(self) -> float:
+        """The approach field's reference speed along task z [m/s] (≤ 0; 0 when off)."""
+        if self.approach is None:
+            return 0.0
+        plane, tau, v_max = self.approach
+        position = self.target.translation - self.error[:3]  # world (6-D, world-aligned)
+        height = max(float(self.task_rotation[:, 2] @ position) - plane, 0.0)
+        return -min(height / tau, v_max)
 
     def set_measured_wrench(self, wrench_world) -> None:
         """Measured wrench the robot applies on the environment (6,), world axes [N; N·m]."""
@@ -175,13 +177,15 @@ class HybridForcePositionTask(CartesianImpedanceTask):
         f_meas = Rt.T @ self.measured
         xdot_task = Rt.T @ (-self.error_rate + self.target_velocity)
         F_pos = self.impedance(t, e_task, ed_task)
+        if self.approach is not None:  # the damping acts about v_ref on task z
+            xdot_task[2] -= self.approach_speed()
         f_err = self.force_target - f_meas
         f_int = self._force_integral.update(t, f_err * (1.0 - self.selection))
         F_force = (
             self.force_target
             + self.force_gain * f_err
             + self.force_integral_gain * f_int
-            - self.force_damping * (xdot_task - self.approach_velocity())
+            - self.force_damping * xdot_task
         )
         S = self.selection
         return Rt @ (S * F_pos + (1.0 - S) * F_force)

@@ -33,10 +33,9 @@ DT = 1e-3
 
 
 def _task(**kwargs) -> HybridForcePositionTask:
-    task = HybridForcePositionTask(
+    return HybridForcePositionTask(
         "hyb", HAND, stiffness=STIFFNESS, position_axes=(1, 1, 0, 1, 1, 1), **kwargs
     )
-    return task
 
 
 def _controller(task, robot):
@@ -125,7 +124,7 @@ def test_closed_loop_approach_follows_the_field_and_crosses_the_plane_slowly():
         assert heights[k_cross] <= 0.0
         results[on] = (k_cross * DT, speeds[k_cross], heights, speeds)
     t_on, v_cross_on, h_on, s_on = results[True]
-    t_off, v_cross_off, _, _ = results[False]
+    t_off = results[False][0]
     expected = tau * np.log(1.0 + 0.008 / (v_f * tau))
     assert abs(t_off - 0.008 / v_f) < 0.1 * 0.008 / v_f  # the plain force term: v_f
     assert abs(t_on - expected) < 0.2 * expected, (t_on, expected)
