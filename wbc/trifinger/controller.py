@@ -256,7 +256,14 @@ class TriFingerController:
             residual then stalls at ~5e-3 (1e-10 of |g|, above the 1e-5 it must reach),
             with daqp's objective to 3e-11; looser ``eps_rel`` is either as slow (1e-8: 313
             iterations) or 0.1 N off (1e-7). The active-set daqp solves the small dense QP
-            exactly.
+            exactly. With daqp as the main solver there is no backup: a tick daqp fails gets
+            the safe torque, and _FALLBACK_TICKS of them in a row a Reset. The proxqp backup
+            it had before made the cuboid's episodes unrepeatable: on the same ill-conditioned
+            QP (~1e14) proxsuite's last bits depend on the memory alignment of its arrays
+            (Eigen's SIMD sums in another order), so the same goal gave different torques
+            from one process to the next (level 4 goal 2: 0.035 to 0.060). Without the backup
+            goal 2 gives one torque hash under any PYTHONHASHSEED, at cost 0.017; with
+            quadprog as the backup (repeatable, exact) it is 0.449, a drop, as with the rescue.
         rescue: the core's Jacobi-scaled rescue solve when both solvers fail (default off).
             Near 1e14 (a grasp going bad: a finger sliding off a face) daqp and proxqp both
             fail; the QP is still feasible, and the rescue solves it exactly. But on the
@@ -301,7 +308,8 @@ class TriFingerController:
         half = self.object_half_sizes
         if solver is None:
             solver = "daqp" if is_elongated(half) else "proxsuite"
-        backup = "daqp" if solver == "proxsuite" else "proxqp"
+        # daqp alone for the cuboid: no backup (see ``solver`` above)
+        backup = None if solver == "daqp" else "daqp" if solver == "proxsuite" else "proxqp"
         # torque limits: model effort limits
         self.wbc = WholeBodyController(
             self.robot,
