@@ -4,7 +4,8 @@ Level 4 goal 2 reaches, at t = 3.252 s, a grasp QP that daqp fails (condition nu
 A proxsuite backup used to solve it with last bits that depend on the memory alignment of its
 arrays, so processes whose heaps were laid out differently (here: by their
 ``PYTHONHASHSEED``) sent different torques from that tick on: with that backup (commit e7b6acc)
-hash seed 3 gave another torque hash than seeds 0, 1 and 2 on this machine. Each process hashes the torque of every tick and counts
+this test fails on the development machine (one of the four hash seeds gives another torque
+hash). Each process hashes the torque of every tick and counts
 the ticks on the safe fallback torque, so the test fails if the episode never reaches such a
 tick (it would then show nothing about the backup).
 """
