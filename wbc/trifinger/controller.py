@@ -353,8 +353,8 @@ class TriFingerController:
         )
         self.sp_integral = ClippedIntegral(3, g.sp_integral_limit_ms)
         self.rotation_integral = ClippedIntegral(3, g.rotation_integral_limit_rads)
-        #: two fingers: drop the orientation command about the line through the contacts
-        #: (the cuboid at level 4, hanging from that line; default off)
+        #: two fingers: drop the orientation command about the line through the contacts,
+        #: which two point contacts cannot realise (the FSM sets it for the cuboid; default off)
         self.hinge_free = False
         #: the last commanded object wrench [N; N·m] (world, about the object centre)
         self.wrench_command = np.zeros(6)

@@ -198,7 +198,12 @@ class TriFingerSystem:
         elif gains is None and elongated:
             gains = Gains.cuboid()
         self.ctrl = TriFingerController(scene, mode, gains, dt=dt)
-        self.ctrl.hinge_free = self.cuboid_l4
+        # two point contacts cannot put a moment on the object about the line through them:
+        # the cuboid's orientation command drops it at every level. Commanded, it set the
+        # held cuboid swinging (level 2 goal 3: held within 0.8 mm at 4.5 s, then a growing
+        # ~3 Hz oscillation, up to 160 deg/s, until the QP failed at 12.9 s and it dropped:
+        # cost 0.449; dropped: 0.0019, within 0.8 mm to the end)
+        self.ctrl.hinge_free = elongated
         self.gains = self.ctrl.gains
         self.estimator = ObjectEstimator(filter_gain)
         self.drop_time_s = float(drop_time_s)
