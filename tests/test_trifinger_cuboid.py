@@ -428,3 +428,36 @@ def test_level4_cuboid_passes_over_a_roll_that_rolls_a_contact_off():
     plan, end = system._hinge_plan, system.primitives[0].rotation
     assert not system._rolls_off(plan, 1, at, end)
     assert float(np.linalg.norm(pin.log3(end @ first_end.T))) > 0.1  # another roll
+
+
+def test_held_cuboid_does_not_swing_about_its_grasp_line():
+    """Level 2 goal 3 holds the cuboid high at the fixed goal for ~9 s. The moment command
+    about the line through the two grasping tips (which two point contacts cannot realise)
+    is dropped on every tick; commanded, it set the cuboid swinging in the grasp (the error
+    grew from 0.8 mm to 30 mm and the QP failed at 12.9 s, dropping it: cost 0.449)."""
+    from wbc.trifinger.benchmark import goal_set
+    from wbc.trifinger.episode import EpisodeConfig, make_scene, run_episode
+
+    half = 0.5 * np.array(make_scene("cuboid").params["cuboid_size_m"])
+    task = goal_set(2, 4, half_sizes_m=half)[3]
+    about_line: list[float] = []
+    errors: list[tuple[float, float]] = []
+
+    def watch(t, plant, system):
+        if system.state != "goal":
+            return
+        est = system.estimator.estimate  # the contact places the controller was given
+        tips = est.position + system._tips_local @ est.rotation.T
+        d = (tips[1] - tips[0]) / np.linalg.norm(tips[1] - tips[0])
+        about_line.append(abs(float(system.ctrl.wrench_command[3:] @ d)))
+        position, _ = plant.object_pose("object")
+        errors.append((t, float(np.linalg.norm(position - task.goal.position))))
+
+    config = EpisodeConfig(object="cuboid", seconds=13.5, stop_when_held=False, record=False)
+    result = run_episode(task, config, on_tick=watch)
+    assert len(about_line) > 5000, "the cuboid was not held for 5 s"
+    assert max(about_line) < 1e-12  # [N·m]; the moments commanded are ~1e-3
+    late = [e for t, e in errors if t > 8.0]
+    assert late and max(late) < 3e-3, max(late)
+    assert result.fallbacks == 0
+    assert all(h.src != "goal" for h in result.history[1:] if h.t > 5.0)
