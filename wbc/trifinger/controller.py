@@ -308,8 +308,8 @@ class TriFingerController:
         half = self.object_half_sizes
         if solver is None:
             solver = "daqp" if is_elongated(half) else "proxsuite"
-        # daqp alone for the cuboid: no backup (see ``solver`` above)
-        backup = None if solver == "daqp" else "daqp" if solver == "proxsuite" else "proxqp"
+        # the backup solver behind the main one; daqp (the cuboid) has none (see ``solver``)
+        backup = {"daqp": None, "proxsuite": "daqp"}.get(solver, "proxqp")
         # torque limits: model effort limits
         self.wbc = WholeBodyController(
             self.robot,
