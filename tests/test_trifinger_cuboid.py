@@ -461,3 +461,45 @@ def test_held_cuboid_does_not_swing_about_its_grasp_line():
     assert late and max(late) < 3e-3, max(late)
     assert result.fallbacks == 0
     assert all(h.src != "goal" for h in result.history[1:] if h.t > 5.0)
+
+
+def test_cuboid_gains_carry_slower_below_level_4():
+    from wbc.errors import InvalidInput
+    from wbc.trifinger.controller import Gains
+
+    for level in (1, 2, 3):
+        assert Gains.cuboid(level).object_speed_mps == pytest.approx(0.10)
+    assert Gains.cuboid(4).object_speed_mps == pytest.approx(Gains().object_speed_mps)
+    assert Gains.cuboid(4).object_speed_mps == pytest.approx(0.15)
+    for level in (1, 4):  # the rest of the cuboid's defaults at every level
+        g = Gains.cuboid(level)
+        assert (g.squeeze_force_N, g.object_integral_limit_ms) == (0.8, 0.1)
+    with pytest.raises(InvalidInput, match="level must be 1, 2, 3 or 4, got 5"):
+        Gains.cuboid(5)
+
+
+def _level1_goal4(gains=None):
+    from wbc.trifinger.benchmark import goal_set
+    from wbc.trifinger.episode import EpisodeConfig, run_episode
+
+    task = goal_set(1, 5, half_sizes_m=CUBOID_HALF_M)[4]
+    config = EpisodeConfig(object="cuboid", gains=gains, seconds=15.0, record=False)
+    return run_episode(task, config)
+
+
+def test_cuboid_long_carry_is_set_down_at_the_goal():
+    """L1 goal 4: a 20 cm carry to near the arena edge. At the levels 1-3 carry speed (0.10
+    m/s) the cuboid is held at the goal within the level's target cost (0.0011 at 15 s in the
+    20-goal table); at 0.15 m/s it swung in the grasp and was lost (0.118)."""
+    result = _level1_goal4()
+    assert result.cost <= 0.005, (result.cost, result.events)
+    assert result.success
+
+
+@pytest.mark.slow
+def test_cuboid_long_carry_at_the_default_speed_is_lost():
+    """The same goal at 0.15 m/s (the default of the other objects and levels): lost."""
+    from wbc.trifinger.controller import Gains
+
+    result = _level1_goal4(Gains.cuboid(1).replace(object_speed_mps=0.15))
+    assert result.cost > 0.05, (result.cost, result.events)

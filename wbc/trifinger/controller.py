@@ -129,7 +129,7 @@ class Gains:
         )
 
     @classmethod
-    def cuboid(cls) -> Gains:
+    def cuboid(cls, level: int = 1) -> Gains:
         """The defaults for the cuboid at levels 1-3 (16 g, a sixth of the cube's mass): the
         object error integral may grow 10 times larger (0.1 m·s). The position gains are
         accelerations, so the same error pushes the light cuboid with a sixth of the force:
@@ -139,8 +139,21 @@ class Gains:
         arena edge (L3 goal 8, at y 0.126 m, z 0.097 m), the finger reaching out needs 0.89 of
         its first joint's torque limit to hold it statically with 1.5 N (its own weight takes
         0.24 of the 0.396 N·m; no two-finger placement at that yaw needed less than 0.83), the
-        torques saturated on the way and the object dropped; 0.8 N: 0.727 -> 0.0058."""
-        return cls(object_integral_limit_ms=0.1, squeeze_force_N=0.8)
+        torques saturated on the way and the object dropped; 0.8 N: 0.727 -> 0.0058.
+
+        At levels 1-3 the cuboid is carried at 0.10 m/s (the default is 0.15): carried 20 cm
+        at 0.15 m/s (L1 goal 4), it swung 20-27 deg in the two-finger grasp as it came off the
+        table and about the grasp line as it stopped, and the grasp failed as it was set down
+        (0.118; 0.0008 at 0.10 m/s). Level 4 keeps 0.15 m/s: its rolls and re-grasps need the
+        time.
+
+        Raises:
+            InvalidInput: a level not in 1-4.
+        """
+        if level not in (1, 2, 3, 4):
+            raise InvalidInput(f"level must be 1, 2, 3 or 4, got {level!r}")
+        speed = cls.object_speed_mps if level == 4 else 0.10
+        return cls(object_integral_limit_ms=0.1, squeeze_force_N=0.8, object_speed_mps=speed)
 
     def replace(self, **changes: float) -> Gains:
         """A copy with some values changed (unknown names raise, listing the valid ones)."""
