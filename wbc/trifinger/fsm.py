@@ -246,9 +246,6 @@ class TriFingerSystem:
         #: but 0 / 6 / 18 0.008 / 0.014 / 0.051 -> 0.027 / 0.026 / 0.087 and goal 2, after
         #: drops, 0.060 -> 0.43); compensating only predicted rolls <= 8 mm: 0.0898
         self.roll_compensation = False
-        #: the cuboid at levels 1-3: a placement that puts a joint within this of its limit
-        #: [rad] (where it lies or at the goal) is out of reach. None: no check.
-        self.limit_margin_rad: float | None = 0.02
         self.tip_velocities = np.zeros((3, 3))
         self.touch = np.zeros(3)
         self.t = 0.0
@@ -602,22 +599,20 @@ class TriFingerSystem:
     def _reach_fn(self, position: np.ndarray | None = None):
         """Level 4 and the cuboid: ``reach(finger, points)`` for :func:`plan_grasp` (IK from
         the current configuration; a posture whose lower link runs into the object, at
-        ``position`` [m] (default: where it is) in its orientation now, is out of reach; so
-        is, for the cuboid at levels 1-3, one with a joint within :attr:`limit_margin_rad` of
-        its limit), or None."""
+        ``position`` [m] (default: where it is) in its orientation now, is out of reach), or
+        None."""
         if not self.reach_check or (self.level != 4 and not self.cuboid_reach):
             return None
         est = self.estimator.estimate
         at = est.position if position is None else np.asarray(position, dtype=float)
         box = (at.copy(), est.rotation.copy(), self.ctrl.object_half_sizes)
-        margin = self.limit_margin_rad if self.cuboid_reach else None
         q = self._q.copy()
         cache: dict = {}
 
         def reach(i: int, points: np.ndarray) -> np.ndarray:
             key = (i, np.asarray(points, dtype=float).tobytes())
             if key not in cache:
-                cache[key] = self._finger_reach.residuals(q, i, points, box, limit_margin=margin)
+                cache[key] = self._finger_reach.residuals(q, i, points, box)
             return cache[key]
 
         return reach

@@ -111,30 +111,18 @@ class FingerReach:
         return q, np.linalg.norm(targets - tips, axis=1)
 
     def residuals(
-        self,
-        q0: np.ndarray,
-        finger: int,
-        points: np.ndarray,
-        obstacle=None,
-        *,
-        limit_margin: float | None = None,
+        self, q0: np.ndarray, finger: int, points: np.ndarray, obstacle=None
     ) -> np.ndarray:
         """(k,) distance [m] the fingertip of ``finger`` stays from each of ``points`` (k, 3)
         after the IK from ``q0`` (the other fingers are not moved); ``inf`` where the lower
         link then passes within :data:`LINK_RADIUS_M` of ``obstacle`` = ``(position,
-        rotation, half_sizes)`` (a box; None: no check), or, with ``limit_margin`` [rad],
-        where a joint of the finger ends within that of its limit (the IK clips at the
-        limits: a target reached there leaves the finger no room to move on).
+        rotation, half_sizes)`` (a box; None: no check).
 
         Raises:
-            InvalidInput: finger not 0, 1 or 2; ``limit_margin`` negative or not finite.
+            InvalidInput: finger not 0, 1 or 2.
         """
         if finger not in (0, 1, 2):
             raise InvalidInput(f"finger must be 0, 1 or 2, got {finger!r}")
-        if limit_margin is not None and not (np.isfinite(limit_margin) and limit_margin >= 0.0):
-            raise InvalidInput(
-                f"limit_margin must be a finite angle >= 0 [rad], got {limit_margin!r}"
-            )
         points = np.atleast_2d(np.asarray(points, dtype=float))
         pin.framesForwardKinematics(self.model, self.data, np.asarray(q0, dtype=float))
         home = np.array([self.data.oMf[f].translation.copy() for f in self.tip_frame_ids])
@@ -144,12 +132,6 @@ class FingerReach:
             targets[finger] = p
             q, res = self.solve(q0, targets)
             out[k] = res[finger]
-            if limit_margin is not None:
-                j = slice(3 * finger, 3 * finger + 3)
-                room = np.minimum(q[j] - self.lower[j], self.upper[j] - q[j])
-                if float(np.min(room)) < limit_margin:
-                    out[k] = np.inf
-                    continue
             if obstacle is not None and self.link_clearance(q, finger, *obstacle) < LINK_RADIUS_M:
                 out[k] = np.inf
         return out
