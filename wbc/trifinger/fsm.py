@@ -145,6 +145,9 @@ _VIA_MARGIN_M = 0.02  # cuboid: the contacts reachable this much beyond the move
 _FACING_COS = 0.0  # cuboid: a face turned further from a finger is out of its reach [-]
 _FALLBACK_TICKS = 10  # cuboid: this many fallback ticks in a row while held: back to Reset
 _VIA_DONE_M = 0.02  # cuboid: the object this close to the last intermediate: no second carry [m]
+#: cuboid, levels 1-3: if no intermediate point works with the cuboid turned as it is, these
+#: turns about the vertical on the carry there are tried, smallest first [rad]
+_VIA_YAWS_RAD = np.radians([30.0, -30.0, 60.0, -60.0, 90.0, -90.0])
 
 
 def _quat_to_rotation(q: np.ndarray) -> np.ndarray:
@@ -232,6 +235,8 @@ class TriFingerSystem:
         #: both, it is carried to a reachable intermediate point first (:meth:`_cuboid_via`)
         self.cuboid_reach = elongated and self.level != 4
         self._last_via: np.ndarray | None = None
+        #: cuboid, levels 1-3: the turn about the vertical [rad] of the carry to ``_last_via``
+        self._via_yaw = 0.0
         self._hinge_plan: GraspPlan | None = None
         self._rolls = 0
         #: the cuboid at level 4, hung at the goal: the resting finger nudges it about the
@@ -360,11 +365,14 @@ class TriFingerSystem:
             self.primitives.append(Primitive("goal", self.goal.position, rotation, None, False))
         else:
             self.primitives = [Primitive("goal", self.goal.position, est.rotation, None, False)]
-            via = self._cuboid_via() if self.cuboid_reach else None
-            if via is not None:
+            found = self._cuboid_via(turns=True) if self.cuboid_reach else None
+            if found is not None:
                 # no pair of fingers reaches the cuboid both here and at the goal: carry it to
-                # a point from which one does, put it down there, grasp it again
-                self.primitives.insert(0, Primitive("carry", via, est.rotation, None, True))
+                # a point from which one does (turned about the vertical on the way if it must
+                # be: levels 1-3 leave its orientation free), put it down there, grasp it again
+                via, self._via_yaw = found
+                turned = self._yawed(est.rotation, self._via_yaw)
+                self.primitives.insert(0, Primitive("carry", via, turned, None, True))
                 self._last_via = via
 
     def _cuboid_l4_primitives(self) -> None:
@@ -404,8 +412,9 @@ class TriFingerSystem:
             return
         rotation = self._best_yaw(est.rotation)
         self.primitives = [Primitive("goal", self.goal.position, rotation, None, False)]
-        via = self._cuboid_via()
-        if via is not None:
+        found = self._cuboid_via()
+        if found is not None:
+            via = found[0]
             self.primitives.insert(0, Primitive("carry", via, est.rotation, None, True))
             self._last_via = via
         return
@@ -596,16 +605,17 @@ class TriFingerSystem:
         foot = np.r_[centre[:2], self.estimator.estimate.position[2]]
         return Primitive(kind, foot, rotation, None, True)
 
-    def _reach_fn(self, position: np.ndarray | None = None):
+    def _reach_fn(self, position: np.ndarray | None = None, rotation: np.ndarray | None = None):
         """Level 4 and the cuboid: ``reach(finger, points)`` for :func:`plan_grasp` (IK from
         the current configuration; a posture whose lower link runs into the object, at
-        ``position`` [m] (default: where it is) in its orientation now, is out of reach), or
-        None."""
+        ``position`` [m] in ``rotation`` (default: where it is, in its orientation now), is
+        out of reach), or None."""
         if not self.reach_check or (self.level != 4 and not self.cuboid_reach):
             return None
         est = self.estimator.estimate
         at = est.position if position is None else np.asarray(position, dtype=float)
-        box = (at.copy(), est.rotation.copy(), self.ctrl.object_half_sizes)
+        rot = est.rotation if rotation is None else np.asarray(rotation, dtype=float)
+        box = (at.copy(), rot.copy(), self.ctrl.object_half_sizes)
         q = self._q.copy()
         cache: dict = {}
 
@@ -650,34 +660,56 @@ class TriFingerSystem:
         return best
 
     def _two_finger_plan(
-        self, start: np.ndarray, end: np.ndarray, reach, margin_m: float = 0.0
+        self,
+        start: np.ndarray,
+        end: np.ndarray,
+        reach,
+        margin_m: float = 0.0,
+        *,
+        start_rotation: np.ndarray | None = None,
+        end_rotation: np.ndarray | None = None,
     ) -> GraspPlan:
-        """The cuboid's placement at ``start`` [m] (orientation now) for a move to ``end``
-        [m], checked for reach at both (``reach`` at ``start``, a new one at ``end`` and
-        ``margin_m`` past it)."""
+        """The cuboid's placement at ``start`` [m] in ``start_rotation`` for a move to
+        ``end`` [m] in ``end_rotation`` (both default: its orientation now), checked for
+        reach at both (``reach`` at ``start``, a new one at ``end`` and ``margin_m`` past
+        it)."""
+        est_r = self.estimator.estimate.rotation
         return plan_grasp(
             self.ctrl.object_half_sizes,
             start,
-            self.estimator.estimate.rotation,
+            est_r if start_rotation is None else start_rotation,
             goal_position=end,
             tip_radius=self.ctrl.tip_radius,
             reach=reach,
-            reach_at_goal=self._reach_beyond(start, end, margin_m),
+            reach_at_goal=self._reach_beyond(start, end, margin_m, end_rotation),
+            goal_rotation=end_rotation,
             min_facing_cos=_FACING_COS,
         )
 
-    def _reach_beyond(self, start: np.ndarray, end: np.ndarray, margin_m: float = 0.0):
+    @staticmethod
+    def _yawed(rotation: np.ndarray, yaw: float) -> np.ndarray:
+        """``rotation`` turned by ``yaw`` [rad] about the vertical."""
+        return pin.exp3(np.array([0.0, 0.0, float(yaw)])) @ rotation
+
+    def _reach_beyond(
+        self,
+        start: np.ndarray,
+        end: np.ndarray,
+        margin_m: float = 0.0,
+        rotation: np.ndarray | None = None,
+    ):
         """Cuboid: ``reach(finger, points)`` of the contact points moved with the object to
-        ``end`` [m]: the larger residual at ``end`` and at ``margin_m`` further along the
-        move (horizontally; a carry to an intermediate point checks _VIA_MARGIN_M: at the edge
-        of the reach it stopped short), each with the object there as the obstacle."""
+        ``end`` [m] (in ``rotation``, default its orientation now): the larger residual at
+        ``end`` and at ``margin_m`` further along the move (horizontally; a carry to an
+        intermediate point checks _VIA_MARGIN_M: at the edge of the reach it stopped short),
+        each with the object there as the obstacle."""
         end = np.asarray(end, dtype=float)
         d = end[:2] - np.asarray(start, dtype=float)[:2]
         n = float(np.linalg.norm(d))
         beyond = end.copy()
         if n > 1e-6:
             beyond[:2] += margin_m * d / n
-        at_end, past = self._reach_fn(end), self._reach_fn(beyond)
+        at_end, past = self._reach_fn(end, rotation), self._reach_fn(beyond, rotation)
         if at_end is None:
             return None
 
@@ -687,11 +719,14 @@ class TriFingerSystem:
 
         return reach
 
-    def _cuboid_via(self) -> np.ndarray | None:
-        """Cuboid, levels 1-3: None if a pair of fingers reaches it where it lies and at the
-        goal (or it was just carried to an intermediate point); else the intermediate point
-        [m] on the table (within _VIA_RADIUS_M of the centre, least detour first) that a pair
-        reaches from here and from which a pair reaches the goal; None if there is none."""
+    def _cuboid_via(self, turns: bool = False) -> tuple[np.ndarray, float] | None:
+        """Cuboid: None if a pair of fingers reaches it where it lies and at the goal (or it
+        was just carried to an intermediate point); else ``(via, yaw)``: the intermediate
+        point [m] on the table (within _VIA_RADIUS_M of the centre, least detour first) that
+        a pair reaches from here and from which a pair reaches the goal, ``yaw`` 0; with
+        ``turns``, if there is no such point, the first of _VIA_YAWS_RAD [rad] with which
+        one is, the cuboid turned by it about the vertical on the carry there (and so on to
+        the goal). None if there is none."""
         reach = self._reach_now
         if reach is None:
             return None
@@ -705,12 +740,32 @@ class TriFingerSystem:
         xy = np.stack(np.meshgrid(g, g), axis=-1).reshape(-1, 2)
         xy = xy[np.linalg.norm(xy, axis=1) <= _VIA_RADIUS_M + 1e-9]
         detour = np.linalg.norm(xy - start[:2], axis=1) + np.linalg.norm(xy - goal[:2], axis=1)
-        for k in np.argsort(detour + 1e-3 * np.linalg.norm(xy, axis=1))[:_VIA_TRIES]:
+        order = np.argsort(detour + 1e-3 * np.linalg.norm(xy, axis=1))[:_VIA_TRIES]
+        for k in order:
             via = np.r_[xy[k], start[2]]
             if self._two_finger_plan(start, via, reach, _VIA_MARGIN_M).unreachable:
                 continue
             if self._two_finger_plan(via, goal, self._reach_fn(via)).unreachable == 0:
-                return via
+                return via, 0.0
+        if not turns:
+            return None
+        rotation = self.estimator.estimate.rotation
+        for yaw in _VIA_YAWS_RAD:
+            turned = self._yawed(rotation, yaw)
+            for k in order:
+                via = np.r_[xy[k], start[2]]
+                first = self._two_finger_plan(start, via, reach, _VIA_MARGIN_M, end_rotation=turned)
+                if first.unreachable:
+                    continue
+                second = self._two_finger_plan(
+                    via,
+                    goal,
+                    self._reach_fn(via, turned),
+                    start_rotation=turned,
+                    end_rotation=turned,
+                )
+                if second.unreachable == 0:
+                    return via, float(yaw)
         return None
 
     def _needs_centring(self) -> bool:
@@ -827,13 +882,15 @@ class TriFingerSystem:
         self._make_primitives()  # from the object's pose now: what is left to do
         prim = self._current_primitive()
         goal_p = prim.position if prim.kind == "goal" else None
-        reach_goal = None
+        reach_goal = goal_r = None
         if self._hinge_plan is not None:
             self.plan = self._hinge_plan  # the cuboid at level 4, hung from a hinge
         elif (self.cuboid_reach or self.cuboid_l4) and self._reach_now is not None:
             goal_p = prim.position  # the goal, or a carry's intermediate point
             margin = _VIA_MARGIN_M if prim.kind == "carry" else 0.0
-            reach_goal = self._reach_beyond(est.position, goal_p, margin)
+            if self.cuboid_reach and prim.kind == "carry" and self._via_yaw:
+                goal_r = prim.rotation  # turned on the carry
+            reach_goal = self._reach_beyond(est.position, goal_p, margin, goal_r)
         if self._hinge_plan is None:
             self.plan = plan_grasp(
                 self.ctrl.object_half_sizes,
@@ -847,6 +904,7 @@ class TriFingerSystem:
                 n_fingers=2 if prim.kind == "centre" else None,
                 reach=self._reach_now,
                 reach_at_goal=reach_goal,
+                goal_rotation=goal_r,
                 min_facing_cos=_FACING_COS if reach_goal is not None else None,
             )
         at_face = self._pregrasp()
@@ -931,6 +989,8 @@ class TriFingerSystem:
         nan = np.isnan(position)
         position[nan] = est.position[nan]
         rotation = prim.rotation if self.level == 4 else level_rotation(est.rotation)
+        if self.cuboid_reach and prim.kind == "carry" and self._via_yaw:
+            rotation = self._yawed(rotation, self._via_yaw)  # turned on the carry
         turn = float(np.linalg.norm(pin.log3(rotation @ est.rotation.T)))
         turn_segment = None
         if prim.kind == "centre":

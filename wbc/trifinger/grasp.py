@@ -185,6 +185,7 @@ def plan_grasp(
     final_rotation: np.ndarray | None = None,
     reach: Callable[[int, np.ndarray], np.ndarray] | None = None,
     reach_at_goal: Callable[[int, np.ndarray], np.ndarray] | None = None,
+    goal_rotation: np.ndarray | None = None,
     min_facing_cos: float | None = None,
 ) -> GraspPlan:
     """Choose the faces and fingers of a grasp.
@@ -228,6 +229,8 @@ def plan_grasp(
             orientation (the obstacle there): a finger that cannot reach its contact point
             moved with the object to the goal costs ``_UNREACHABLE_PENALTY`` more and counts
             in :attr:`GraspPlan.unreachable` (with ``reach``; needs ``goal_position``).
+        goal_rotation: (3, 3) the object's orientation at ``goal_position`` for
+            ``reach_at_goal`` (turned in the hand on the way); default ``rotation``.
         min_facing_cos: with ``reach``: a face whose horizontal normal makes a cosine below
             this with the direction towards a finger's side (where the object lies) is out of
             that finger's reach too (the IK alone lets a finger reach around the object to
@@ -325,6 +328,11 @@ def plan_grasp(
         tips_w = position + tips_all[faces_used] @ rotation.T
         pre_w = tips_w + _PREGRASP_M * normals_w[faces_used]
         points = np.concatenate([tips_w, pre_w])
+        if reach_at_goal is not None and goal_rotation is None:
+            tips_goal = tips_w + (np.asarray(goal_position, dtype=float) - position)
+        elif reach_at_goal is not None:
+            R_goal = np.asarray(goal_rotation, dtype=float)
+            tips_goal = np.asarray(goal_position, dtype=float) + tips_all[faces_used] @ R_goal.T
         for i in range(3):
             res = np.asarray(reach(i, points), dtype=float).reshape(2, -1).max(axis=0)
             unreachable[faces_used, i] = res > _REACH_TOL_M
@@ -332,8 +340,7 @@ def plan_grasp(
                 facing = nxy[faces_used] @ finger_directions(position)[i]
                 unreachable[faces_used, i] |= facing < min_facing_cos
             if reach_at_goal is not None:
-                shift = np.asarray(goal_position, dtype=float) - position
-                res_goal = np.asarray(reach_at_goal(i, tips_w + shift), dtype=float)
+                res_goal = np.asarray(reach_at_goal(i, tips_goal), dtype=float)
                 unreachable[faces_used, i] |= res_goal > _REACH_TOL_M
         penalty = _UNREACHABLE_PENALTY * unreachable
 
