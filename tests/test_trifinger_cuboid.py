@@ -168,8 +168,10 @@ def test_cuboid_out_of_reach_goal_is_carried_to_a_reachable_point_first():
     start, goal = task.start.position, task.goal.position
     rotation = system.estimator.estimate.rotation
     assert system._two_finger_plan(start, goal, system._reach_now).unreachable > 0
-    via = system._cuboid_via()
-    assert via is not None
+    found = system._cuboid_via(turns=True)
+    assert found is not None
+    via, yaw = found
+    assert yaw == 0.0  # a point is found with the cuboid turned as it is
     assert abs(via[2] - start[2]) < 1e-12 and np.linalg.norm(via[:2]) <= 0.08 + 1e-9
     first = system._two_finger_plan(start, via, system._reach_now, 0.02)
     second = system._two_finger_plan(via, goal, system._reach_fn(via))
@@ -181,6 +183,87 @@ def test_cuboid_out_of_reach_goal_is_carried_to_a_reachable_point_first():
     system._make_primitives()
     assert [p.kind for p in system.primitives] == ["carry", "goal"]
     np.testing.assert_allclose(system.primitives[0].position, via)
+
+
+def test_cuboid_is_turned_on_the_carry_when_no_point_works_as_it_is():
+    """Level-3 goal 15 (goal at (-0.081, 0.108, 0.046), in front of finger 1's base): no pair
+    of fingers reaches the cuboid here and at the goal, and no intermediate point works with
+    the cuboid turned as it is (before, it was carried straight there with finger 1 out of
+    reach and stopped 11 mm short: 0.030). Turned about the vertical on the carry to an
+    intermediate point, a pair reaches it at every end (forward kinematics of the IK within
+    1 mm), and the episode ends at the goal."""
+    from wbc.trifinger.episode import EpisodeConfig, run_episode
+    from wbc.trifinger.fsm import _VIA_YAWS_RAD
+
+    system, task, _ = _cuboid_system(3, 15)
+    start, goal = task.start.position, task.goal.position
+    rotation = system.estimator.estimate.rotation
+    assert system._two_finger_plan(start, goal, system._reach_now).unreachable > 0
+    assert system._cuboid_via() is None  # not as it is turned now
+    via, yaw = system._cuboid_via(turns=True)
+    assert yaw != 0.0 and np.any(np.isclose(yaw, _VIA_YAWS_RAD))
+    turned = pin.exp3(np.array([0.0, 0.0, yaw])) @ rotation
+    first = system._two_finger_plan(start, via, system._reach_now, 0.02, end_rotation=turned)
+    second = system._two_finger_plan(
+        via, goal, system._reach_fn(via, turned), start_rotation=turned, end_rotation=turned
+    )
+    assert first.unreachable == 0 and second.unreachable == 0
+    for plan, ends in (
+        (first, ((start, rotation), (via, turned))),
+        (second, ((via, turned), (goal, turned))),
+    ):
+        for p, r in ends:
+            assert np.all(_reached_by_ik(system, plan.fingers, plan.tips_world(p, r)) < 1e-3)
+    system._make_primitives()
+    assert [p.kind for p in system.primitives] == ["carry", "goal"]
+    np.testing.assert_allclose(system.primitives[0].position, via)
+    np.testing.assert_allclose(system.primitives[0].rotation, turned, atol=1e-12)
+    # the episode, until held at the goal within the level's target cost (0.002)
+    config = EpisodeConfig(object="cuboid", seconds=15.0, record=False)
+    result = run_episode(task, config)
+    assert result.cost <= 0.002 and result.success, (result.cost, result.events)
+
+
+def test_plan_grasp_checks_the_goal_reach_in_the_goal_orientation():
+    """``reach_at_goal`` gets the contacts at ``goal_position`` in ``goal_rotation`` (default:
+    the orientation now, i.e. the contacts moved along with the object)."""
+    start, goal = np.array([0.02, -0.03, 0.01]), np.array([-0.05, 0.04, 0.05])
+    R0 = pin.exp3(np.array([0.0, 0.0, 0.4]))
+    R1 = pin.exp3(np.array([0.0, 0.0, -0.9])) @ R0
+    seen = {}
+
+    def reach(i, points):
+        return np.zeros(len(np.atleast_2d(points)))
+
+    def recorder(key):
+        def reach_at_goal(i, points):
+            seen.setdefault(key, []).append(np.array(points, dtype=float))
+            return np.zeros(len(points))
+
+        return reach_at_goal
+
+    plan = plan_grasp(
+        CUBOID_HALF_M, start, R0, goal_position=goal, reach=reach, reach_at_goal=recorder("same")
+    )
+    plan_grasp(
+        CUBOID_HALF_M,
+        start,
+        R0,
+        goal_position=goal,
+        reach=reach,
+        reach_at_goal=recorder("turned"),
+        goal_rotation=R1,
+    )
+    # the same faces are checked, the contacts placed in R0 or R1 about the goal
+    same, turned = seen["same"][0], seen["turned"][0]
+    local_same = (same - goal) @ R0
+    local_turned = (turned - goal) @ R1
+    np.testing.assert_allclose(local_same, local_turned, atol=1e-12)
+    assert np.max(np.linalg.norm(same - turned, axis=1)) > 0.01
+    # the plan's own tips, moved with the object to the goal, are among the points checked
+    tips_goal = plan.tips_world(goal, R0)
+    for tip in tips_goal:
+        assert np.min(np.linalg.norm(same - tip, axis=1)) < 1e-12
 
 
 def test_reach_at_goal_needs_reach_and_a_goal():
