@@ -36,6 +36,8 @@ where it lies and, with the contacts moved with it, at the goal (no finger on a 
 away from it); if no pair of fingers reaches both, it is first carried to an intermediate
 point on the table (within 8 cm of the centre, least detour first) that a pair reaches from
 here, 2 cm past it too, and from which a pair reaches the goal; put down there, grasped again.
+If no point works with the cuboid turned as it is, it is turned about the vertical (30-90 deg,
+smallest first) on that carry: levels 1-3 leave its orientation free.
 
 The cuboid at level 4 (everything gated on ``cuboid_l4``; the geometry in
 :mod:`wbc.trifinger.hinge`): two fingers hang it from a hinge that leaves it in the goal
