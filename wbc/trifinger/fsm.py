@@ -367,6 +367,7 @@ class TriFingerSystem:
             self.primitives.append(Primitive("goal", self.goal.position, rotation, None, False))
         else:
             self.primitives = [Primitive("goal", self.goal.position, est.rotation, None, False)]
+            self._via_yaw = 0.0
             found = self._cuboid_via(turns=True) if self.cuboid_reach else None
             if found is not None:
                 # no pair of fingers reaches the cuboid both here and at the goal: carry it to
