@@ -744,17 +744,9 @@ class TriFingerSystem:
         xy = xy[np.linalg.norm(xy, axis=1) <= _VIA_RADIUS_M + 1e-9]
         detour = np.linalg.norm(xy - start[:2], axis=1) + np.linalg.norm(xy - goal[:2], axis=1)
         order = np.argsort(detour + 1e-3 * np.linalg.norm(xy, axis=1))[:_VIA_TRIES]
-        for k in order:
-            via = np.r_[xy[k], start[2]]
-            if self._two_finger_plan(start, via, reach, _VIA_MARGIN_M).unreachable:
-                continue
-            if self._two_finger_plan(via, goal, self._reach_fn(via)).unreachable == 0:
-                return via, 0.0
-        if not turns:
-            return None
         rotation = self.estimator.estimate.rotation
-        for yaw in _VIA_YAWS_RAD:
-            turned = self._yawed(rotation, yaw)
+        for yaw in (0.0, *_VIA_YAWS_RAD) if turns else (0.0,):
+            turned = None if yaw == 0.0 else self._yawed(rotation, yaw)  # None: as it is
             for k in order:
                 via = np.r_[xy[k], start[2]]
                 first = self._two_finger_plan(start, via, reach, _VIA_MARGIN_M, end_rotation=turned)
