@@ -689,6 +689,11 @@ class TriFingerSystem:
             min_facing_cos=_FACING_COS,
         )
 
+    def _carry_yaw(self, prim: Primitive) -> float:
+        """Cuboid, levels 1-3: the turn about the vertical [rad] of ``prim`` if it is the carry
+        to an intermediate point (:meth:`_cuboid_via`), else 0."""
+        return self._via_yaw if self.cuboid_reach and prim.kind == "carry" else 0.0
+
     @staticmethod
     def _yawed(rotation: np.ndarray, yaw: float) -> np.ndarray:
         """``rotation`` turned by ``yaw`` [rad] about the vertical."""
@@ -883,7 +888,7 @@ class TriFingerSystem:
         elif (self.cuboid_reach or self.cuboid_l4) and self._reach_now is not None:
             goal_p = prim.position  # the goal, or a carry's intermediate point
             margin = _VIA_MARGIN_M if prim.kind == "carry" else 0.0
-            if self.cuboid_reach and prim.kind == "carry" and self._via_yaw:
+            if self._carry_yaw(prim):
                 goal_r = prim.rotation  # turned on the carry
             reach_goal = self._reach_beyond(est.position, goal_p, margin, goal_r)
         if self._hinge_plan is None:
@@ -984,8 +989,8 @@ class TriFingerSystem:
         nan = np.isnan(position)
         position[nan] = est.position[nan]
         rotation = prim.rotation if self.level == 4 else level_rotation(est.rotation)
-        if self.cuboid_reach and prim.kind == "carry" and self._via_yaw:
-            rotation = self._yawed(rotation, self._via_yaw)  # turned on the carry
+        if self._carry_yaw(prim):
+            rotation = self._yawed(rotation, self._carry_yaw(prim))  # turned on the carry
         turn = float(np.linalg.norm(pin.log3(rotation @ est.rotation.T)))
         turn_segment = None
         if prim.kind == "centre":

@@ -329,6 +329,7 @@ def plan_grasp(
         pre_w = tips_w + _PREGRASP_M * normals_w[faces_used]
         points = np.concatenate([tips_w, pre_w])
         if reach_at_goal is not None and goal_rotation is None:
+            # moved along with the object (kept in this form: the same bits as before)
             tips_goal = tips_w + (np.asarray(goal_position, dtype=float) - position)
         elif reach_at_goal is not None:
             R_goal = np.asarray(goal_rotation, dtype=float)
