@@ -8,7 +8,16 @@ object is learnt from the camera: each new camera sample is compared with the fi
 ``filter_gain``. Velocities come from the fingertip velocities (a rigid-body fit).
 
 Fingertip frame: origin at the mean of the fingertips in contact; with three contacts its axes
-come from the contact triangle, with two the orientation is the camera's (low-pass filtered).
+come from the contact triangle. With two, by default the orientation is the camera's (low-pass
+filtered). With ``line_frame`` the frame's first axis is the line through the two tips (its
+other axes carried along by the smallest turn that follows the line from one tick to the next)
+and the orientation offset is the one at the start of the grasp: the estimate turns with the
+tips at once, and the turn about that line, which two fingertips do not see, is taken to stay
+as it was when the grasp began. It is not corrected from the camera: the object swings about
+that line between two fingertips, and a turn 90 ms late and filtered over ~0.7 s, fed back
+through the offset of the object's centre from the line, drove the swing until the object was
+thrown (cuboid, level 3 goal 14 with the noisy camera: 0.374 with the camera's turn, 0.0018
+without). The position offset is still learnt from the camera.
 
 Free object (not grasped): the camera pose, low-pass filtered (the object is at rest), zero
 velocity. With an ideal camera (no noise, no delay, a sample every tick) and ``filter_gain = 1``
@@ -54,6 +63,15 @@ def _triangle_frame(tips: np.ndarray) -> np.ndarray:
     return np.column_stack([a, np.cross(n, a), n])
 
 
+def _turn_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The smallest rotation (3, 3) that takes the unit vector ``a`` to the unit vector ``b``."""
+    axis = cross(a, b)
+    s = float(np.linalg.norm(axis))
+    if s < 1e-12:
+        return np.eye(3)
+    return pin.exp3(axis * (np.arctan2(s, float(a @ b)) / s))
+
+
 def _blend_rotation(r_old: np.ndarray, r_new: np.ndarray, gain: float) -> np.ndarray:
     return r_old @ pin.exp3(gain * pin.log3(r_old.T @ r_new))
 
@@ -64,13 +82,16 @@ class ObjectEstimator:
     Args:
         filter_gain: in (0, 1]: how far each new camera sample moves the estimate.
         history_s: how long fingertip frames are kept for delayed samples [s].
+        line_frame: with two contacts, the orientation follows the line through the tips
+            (see the module notes); False: it is the filtered camera's.
     """
 
-    def __init__(self, filter_gain: float = 1.0, history_s: float = 0.5):
+    def __init__(self, filter_gain: float = 1.0, history_s: float = 0.5, *, line_frame=False):
         if not (0.0 < filter_gain <= 1.0):
             raise InvalidInput(f"filter_gain must be in (0, 1], got {filter_gain!r}")
         self.filter_gain = float(filter_gain)
         self.history_s = float(history_s)
+        self.line_frame = bool(line_frame)
         self.reset()
 
     def reset(self) -> None:
@@ -81,17 +102,34 @@ class ObjectEstimator:
         self._free_R = np.eye(3)
         self._off_p = np.zeros(3)
         self._off_R = np.eye(3)
+        self._line_R = np.eye(3)
         self.estimate = ObjectEstimate(np.zeros(3), np.eye(3), np.zeros(3), np.zeros(3))
 
     def _tip_frame(self, tips: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         centre = tips.mean(axis=0)
-        rot = _triangle_frame(tips) if len(tips) == 3 else self._free_R
-        return centre, rot
+        if len(tips) == 3:
+            return centre, _triangle_frame(tips)
+        if len(tips) == 2 and self.line_frame:
+            d = tips[1] - tips[0]
+            d = d / np.linalg.norm(d)
+            self._line_R = _turn_between(self._line_R[:, 0], d) @ self._line_R
+            return centre, self._line_R.copy()
+        return centre, self._free_R
 
     def set_grasp(self, fingers: tuple[int, ...], tips: np.ndarray, t: float) -> None:
         """Start (or end, with ``()``) a grasp with the fingertips (3, 3) [m] at time t [s]."""
         self._fingers = tuple(fingers)
         self._history.clear()
+        if len(fingers) == 2 and self.line_frame:
+            # the line frame starts as the estimate's orientation turned onto the line
+            d = tips[fingers[1]] - tips[fingers[0]]
+            d = d / np.linalg.norm(d)
+            r = self.estimate.rotation
+            k = int(np.argmax(np.abs(r.T @ d)))  # the object axis closest to the line
+            frame = np.roll(r, -k, axis=1)  # that axis first (a right-handed frame still)
+            if frame[:, 0] @ d < 0.0:
+                frame[:, :2] *= -1.0  # turned half a turn about its third axis
+            self._line_R = _turn_between(frame[:, 0], d) @ frame
         if fingers:
             centre, rot = self._tip_frame(tips[list(fingers)])
             est = self.estimate
@@ -140,7 +178,7 @@ class ObjectEstimator:
             if len(f) == 3:
                 self._off_R = _blend_rotation(self._off_R, r_then.T @ _quat_to_rotation(q_cam), k)
         position = centre + rot @ self._off_p
-        rotation = rot @ self._off_R if len(f) == 3 else self._free_R
+        rotation = rot @ self._off_R if self._tips_turn(len(f)) else self._free_R
         v_tips = tip_velocities[f]
         v_mean = v_tips.mean(axis=0)
         omega = np.zeros(3)
@@ -157,6 +195,10 @@ class ObjectEstimator:
         velocity = v_mean + cross(omega, position - centre)
         self.estimate = ObjectEstimate(position, rotation, velocity, omega)
         return self.estimate
+
+    def _tips_turn(self, n: int) -> bool:
+        """The fingertip frame of ``n`` contacts carries the orientation (else the camera)."""
+        return n == 3 or (n == 2 and self.line_frame)
 
     def _at(self, stamp: float):
         """The history entry closest to ``stamp`` (newest first: the usual case is recent)."""

@@ -210,7 +210,9 @@ class TriFingerSystem:
         # cost 0.449; dropped: 0.0019, within 0.8 mm to the end)
         self.ctrl.hinge_free = elongated
         self.gains = self.ctrl.gains
-        self.estimator = ObjectEstimator(filter_gain)
+        # the cuboid's two-finger grasp at levels 1-3: its orientation follows the line through
+        # the tips (level 4 steers the turn about that line, which it must see from the camera)
+        self.estimator = ObjectEstimator(filter_gain, line_frame=elongated and self.level != 4)
         self.drop_time_s = float(drop_time_s)
         self.release_flips = True
         #: level 4 regrasp: choose the grasp faces for the start and the end of each turn
