@@ -81,18 +81,29 @@ def test_line_frame_error_is_only_about_the_line():
     assert steepest > 0.95  # the line came within ~18° of the vertical
 
 
-def test_line_frame_ignores_the_cameras_turn_about_the_line_but_learns_its_position():
-    """A new camera sample 15° turned about the line and 2 mm off: the orientation estimate
-    does not move (the turn about the line is the one at the grasp), and the position moves by
-    filter_gain of the 2 mm (the offset from the tips is learnt from the camera)."""
+@pytest.mark.parametrize("age_s", [0.0, 0.019, 0.021, 0.09])
+def test_line_frame_takes_the_turn_about_the_line_only_from_fresh_samples(age_s):
+    """A new camera sample 15° turned about the line and 2 mm off. Captured ``age_s`` ago: up
+    to roll_max_age_s (0.02 s) its turn moves the orientation by filter_gain of the 15°;
+    older, the orientation stays as at the grasp. The position moves by filter_gain of the
+    2 mm either way (the offset from the tips is learnt from every sample)."""
     est, p, r, tips_local = _grasped(True, filter_gain=0.15)
     tips = np.vstack([p + tips_local @ r.T, [0.1, 0.1, 0.2]])
     line = (tips[1] - tips[0]) / np.linalg.norm(tips[1] - tips[0])
     seen_r = pin.exp3(np.radians(15.0) * line) @ r
     seen_p = p + np.array([0.0, 0.0, 0.002])
-    out = est.update(0.1, (seen_p, _quat_wxyz(seen_r), 0.1), tips, np.zeros((3, 3)))
-    assert np.linalg.norm(pin.log3(out.rotation @ r.T)) < 1e-9
+    out = est.update(0.2, (seen_p, _quat_wxyz(seen_r), 0.2 - age_s), tips, np.zeros((3, 3)))
+    turn = pin.log3(out.rotation @ r.T)
+    expected = 0.15 * np.radians(15.0) if age_s <= 0.02 else 0.0
+    np.testing.assert_allclose(turn, expected * line, atol=1e-9)
     np.testing.assert_allclose(out.position, p + 0.15 * np.array([0.0, 0.0, 0.002]), atol=1e-9)
+
+
+def test_line_frame_roll_age_must_not_be_negative():
+    from wbc.errors import InvalidInput
+
+    with pytest.raises(InvalidInput, match="roll_max_age_s must be >= 0"):
+        ObjectEstimator(line_frame=True, roll_max_age_s=-0.01)
 
 
 def test_line_frame_is_used_for_the_cuboid_at_levels_1_to_3_only():

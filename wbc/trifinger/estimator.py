@@ -10,14 +10,16 @@ object is learnt from the camera: each new camera sample is compared with the fi
 Fingertip frame: origin at the mean of the fingertips in contact; with three contacts its axes
 come from the contact triangle. With two, by default the orientation is the camera's (low-pass
 filtered). With ``line_frame`` the frame's first axis is the line through the two tips (its
-other axes carried along by the smallest turn that follows the line from one tick to the next)
-and the orientation offset is the one at the start of the grasp: the estimate turns with the
-tips at once, and the turn about that line, which two fingertips do not see, is taken to stay
-as it was when the grasp began. It is not corrected from the camera: the object swings about
-that line between two fingertips, and a turn 90 ms late and filtered over ~0.7 s, fed back
-through the offset of the object's centre from the line, drove the swing until the object was
-thrown (cuboid, level 3 goal 14 with the noisy camera: 0.374 with the camera's turn, 0.0018
-without). The position offset is still learnt from the camera.
+other axes carried along by the smallest turn that follows the line from one tick to the next):
+the estimate turns with the tips at once. The turn about that line, which two fingertips do
+not see, comes from the camera through the learnt orientation offset, but only from samples at
+most ``roll_max_age_s`` old; older samples leave it as it was (from the start of the grasp).
+The object swings about that line between two fingertips (the cuboid hung 7 mm below it: a
+~0.6 s period), and a turn 90 ms late, filtered over ~0.7 s and fed back through the offset of
+the object's centre from the line, drove the swing until the object was thrown (cuboid, level
+3 goal 14 with the noisy camera: 0.351 with the delayed camera's turn, 0.0018 without). With a
+camera that sees the current pose (the ideal one) the turn is learnt: kept as at the grasp, it
+put level 2 at 0.0019 instead of 0.0008. The position offset is learnt from every sample.
 
 Free object (not grasped): the camera pose, low-pass filtered (the object is at rest), zero
 velocity. With an ideal camera (no noise, no delay, a sample every tick) and ``filter_gain = 1``
@@ -84,14 +86,26 @@ class ObjectEstimator:
         history_s: how long fingertip frames are kept for delayed samples [s].
         line_frame: with two contacts, the orientation follows the line through the tips
             (see the module notes); False: it is the filtered camera's.
+        roll_max_age_s: with ``line_frame``, camera samples older than this [s] (now minus
+            the capture time) do not correct the turn about the line.
     """
 
-    def __init__(self, filter_gain: float = 1.0, history_s: float = 0.5, *, line_frame=False):
+    def __init__(
+        self,
+        filter_gain: float = 1.0,
+        history_s: float = 0.5,
+        *,
+        line_frame: bool = False,
+        roll_max_age_s: float = 0.02,
+    ):
         if not (0.0 < filter_gain <= 1.0):
             raise InvalidInput(f"filter_gain must be in (0, 1], got {filter_gain!r}")
+        if not (roll_max_age_s >= 0.0):
+            raise InvalidInput(f"roll_max_age_s must be >= 0 [s], got {roll_max_age_s!r}")
         self.filter_gain = float(filter_gain)
         self.history_s = float(history_s)
         self.line_frame = bool(line_frame)
+        self.roll_max_age_s = float(roll_max_age_s)
         self.reset()
 
     def reset(self) -> None:
@@ -175,7 +189,8 @@ class ObjectEstimator:
             _, c_then, r_then = self._at(stamp)
             off_p = r_then.T @ (p_cam - c_then)
             self._off_p = self._off_p + k * (off_p - self._off_p)
-            if len(f) == 3:
+            fresh = t - stamp <= self.roll_max_age_s
+            if len(f) == 3 or (len(f) == 2 and self.line_frame and fresh):
                 self._off_R = _blend_rotation(self._off_R, r_then.T @ _quat_to_rotation(q_cam), k)
         position = centre + rot @ self._off_p
         rotation = rot @ self._off_R if self._tips_turn(len(f)) else self._free_R
