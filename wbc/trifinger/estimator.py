@@ -189,8 +189,8 @@ class ObjectEstimator:
             _, c_then, r_then = self._at(stamp)
             off_p = r_then.T @ (p_cam - c_then)
             self._off_p = self._off_p + k * (off_p - self._off_p)
-            fresh = t - stamp <= self.roll_max_age_s
-            if len(f) == 3 or (len(f) == 2 and self.line_frame and fresh):
+            # two tips do not see the turn about their line: only fresh samples correct it
+            if self._tips_turn(len(f)) and (len(f) == 3 or t - stamp <= self.roll_max_age_s):
                 self._off_R = _blend_rotation(self._off_R, r_then.T @ _quat_to_rotation(q_cam), k)
         position = centre + rot @ self._off_p
         rotation = rot @ self._off_R if self._tips_turn(len(f)) else self._free_R

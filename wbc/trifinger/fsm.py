@@ -211,7 +211,9 @@ class TriFingerSystem:
         self.ctrl.hinge_free = elongated
         self.gains = self.ctrl.gains
         # the cuboid's two-finger grasp at levels 1-3: its orientation follows the line through
-        # the tips (level 4 steers the turn about that line, which it must see from the camera)
+        # the tips. Not at level 4, whose hinges and nudges steer the turn about that line and
+        # need to see it, which a delayed camera does not give (level 4 is measured with the
+        # ideal camera, which the line frame would follow to rounding: left as it was)
         self.estimator = ObjectEstimator(filter_gain, line_frame=elongated and self.level != 4)
         self.drop_time_s = float(drop_time_s)
         self.release_flips = True
