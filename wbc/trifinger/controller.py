@@ -486,6 +486,13 @@ class TriFingerController:
         wrench[3:] = self.object_inertia_world(estimate.rotation) @ alpha
         if free_axis is not None:
             alpha = alpha - (alpha @ free_axis) * free_axis
+            # dropped about the axis through the centre. Two point forces realise a moment
+            # about the centre along the line of ((p − c) × F)·d (p on the line), so when the
+            # line is off the centre this command is not quite realisable and the QP's
+            # compromise bends the moment across the line too (cuboid level 4 goal 4 at the
+            # hold: [0, 0.41, 0.40] mN·m asked, [-0.02, -0.09, -0.19] realised). Dropping it
+            # about the line itself instead was measured on the 20 level-4 goals: mean 0.0698
+            # (0.0700 with it only at the final hold) against 0.0680; not used
             wrench[3:] -= (wrench[3:] @ free_axis) * free_axis
         return wrench, acc, alpha
 
