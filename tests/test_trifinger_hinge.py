@@ -290,3 +290,21 @@ def test_compensated_contacts_roll_to_the_planned_points():
     far = np.array([[0.0, 0.0, -0.01], [0.0, 0.0, 0.01]])
     moved, _ = compensated_contacts(HALF_M, 0, points, normals, far, TIP_RADIUS_M)
     np.testing.assert_allclose(moved[:, 2], [COMPENSATE_SHARE * HALF_M[2], -0.003], atol=1e-15)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_shortest_turn_takes_a_onto_b_about_their_normal(seed):
+    """shortest_turn(a, b) maps a onto b, turns about a × b (so leaves it fixed) by the angle
+    between them, and is the identity for parallel vectors."""
+    from wbc.trifinger.primitives import shortest_turn
+
+    rng = np.random.default_rng(seed)
+    a, b = (v / np.linalg.norm(v) for v in rng.normal(size=(2, 3)))
+    R = shortest_turn(a, b)
+    np.testing.assert_allclose(R @ a, b, atol=1e-12)
+    n = np.cross(a, b) / np.linalg.norm(np.cross(a, b))
+    np.testing.assert_allclose(R @ n, n, atol=1e-12)
+    angle = np.linalg.norm(pin.log3(R))
+    assert angle == pytest.approx(np.arccos(np.clip(a @ b, -1.0, 1.0)), abs=1e-9)
+    np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-12)
+    np.testing.assert_array_equal(shortest_turn(a, a), np.eye(3))

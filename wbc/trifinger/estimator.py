@@ -37,6 +37,7 @@ import pinocchio as pin
 from wbc.errors import InvalidInput
 
 from .controller import cross
+from .primitives import shortest_turn
 
 __all__ = ["ObjectEstimate", "ObjectEstimator"]
 
@@ -63,15 +64,6 @@ def _triangle_frame(tips: np.ndarray) -> np.ndarray:
     n = np.cross(a, tips[2] - tips[0])
     n /= np.linalg.norm(n)
     return np.column_stack([a, np.cross(n, a), n])
-
-
-def _turn_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """The smallest rotation (3, 3) that takes the unit vector ``a`` to the unit vector ``b``."""
-    axis = cross(a, b)
-    s = float(np.linalg.norm(axis))
-    if s < 1e-12:
-        return np.eye(3)
-    return pin.exp3(axis * (np.arctan2(s, float(a @ b)) / s))
 
 
 def _blend_rotation(r_old: np.ndarray, r_new: np.ndarray, gain: float) -> np.ndarray:
@@ -126,7 +118,7 @@ class ObjectEstimator:
         if len(tips) == 2 and self.line_frame:
             d = tips[1] - tips[0]
             d = d / np.linalg.norm(d)
-            self._line_R = _turn_between(self._line_R[:, 0], d) @ self._line_R
+            self._line_R = shortest_turn(self._line_R[:, 0], d) @ self._line_R
             return centre, self._line_R.copy()
         return centre, self._free_R
 
@@ -143,7 +135,7 @@ class ObjectEstimator:
             frame = np.roll(r, -k, axis=1)  # that axis first (a right-handed frame still)
             if frame[:, 0] @ d < 0.0:
                 frame[:, :2] *= -1.0  # turned half a turn about its third axis
-            self._line_R = _turn_between(frame[:, 0], d) @ frame
+            self._line_R = shortest_turn(frame[:, 0], d) @ frame
         if fingers:
             centre, rot = self._tip_frame(tips[list(fingers)])
             est = self.estimate

@@ -42,7 +42,7 @@ import pinocchio as pin
 from wbc.errors import InvalidInput
 
 from .grasp import face_normals_local, hinge_offset
-from .primitives import MinJerk, level_rotation
+from .primitives import MinJerk, level_rotation, shortest_turn
 
 __all__ = [
     "HINGE_MAX_SWING_RAD",
@@ -106,13 +106,8 @@ def swung_rotation(axis: int, rotation0: np.ndarray, rotation1: np.ndarray) -> n
     """
     if axis not in (0, 1, 2):
         raise InvalidInput(f"axis must be 0, 1 or 2 (a body axis), got {axis!r}")
-    d0, d1 = rotation0[:, axis], rotation1[:, axis]
-    k = np.cross(d0, d1)
-    s = float(np.linalg.norm(k))
-    if s < 1e-12:
-        return np.asarray(rotation1, dtype=float).copy()
-    angle = float(np.arctan2(s, float(d0 @ d1)))
-    return pin.exp3(-angle * k / s) @ rotation1
+    rotation1 = np.asarray(rotation1, dtype=float)
+    return shortest_turn(rotation1[:, axis], np.asarray(rotation0)[:, axis]) @ rotation1
 
 
 def rolling_shifts(

@@ -30,6 +30,7 @@ __all__ = [
     "level_rotation",
     "regrasp_rotation",
     "rotation_angles",
+    "shortest_turn",
 ]
 
 
@@ -245,17 +246,24 @@ def rotation_angles(rotation: np.ndarray, rotations: np.ndarray) -> np.ndarray:
     return np.arccos(np.clip(0.5 * (traces - 1.0), -1.0, 1.0))
 
 
+def shortest_turn(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The smallest rotation (3, 3) that takes the unit vector ``a`` (3,) to the unit vector
+    ``b`` (3,) (about ``a × b``); the identity if they are parallel (or opposite)."""
+    axis = np.array(
+        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    )
+    s = float(np.linalg.norm(axis))
+    if s < 1e-12:
+        return np.eye(3)
+    return pin.exp3(axis / s * float(np.arctan2(s, float(a @ b))))
+
+
 def level_rotation(rotation: np.ndarray) -> np.ndarray:
     """The face-up orientation (3, 3) nearest to ``rotation``: its most vertical axis turned
     onto the world z axis by the smallest rotation."""
     k = int(np.argmax(np.abs(rotation[2])))
     axis = rotation[:, k] * np.sign(rotation[2, k])
-    tilt = np.cross(axis, [0.0, 0.0, 1.0])
-    s = float(np.linalg.norm(tilt))
-    if s < 1e-12:
-        return rotation.copy()
-    angle = float(np.arctan2(s, axis[2]))
-    return pin.exp3(tilt / s * angle) @ rotation
+    return shortest_turn(axis, np.array([0.0, 0.0, 1.0])) @ rotation
 
 
 def face_up_rotations(n_yaw: int = 72) -> np.ndarray:
