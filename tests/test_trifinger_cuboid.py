@@ -586,3 +586,44 @@ def test_cuboid_long_carry_at_the_default_speed_is_lost():
 
     result = _level1_goal4(Gains.cuboid(1).replace(object_speed_mps=0.15))
     assert result.cost > 0.05, (result.cost, result.events)
+
+
+def test_level4_cuboid_goal_hinge_keeps_the_lower_links_off_it_at_the_goal():
+    """L4 goal 7, set down after its roll: the goal hinge that only checks the cuboid at the
+    goal in its orientation now takes fingers 1 and 2, and at the goal pose finger 1's lower
+    link runs into the cuboid (in the episode it lay on it and held it 40 deg off). With
+    goal_link_check (the default) the hinge's fingers clear it there by LINK_RADIUS_M."""
+    from wbc.trifinger.reach import LINK_RADIUS_M
+
+    system, task, half = _cuboid_system(4, 7)
+    system._make_primitives()
+    assert [p.kind for p in system.primitives] == ["turn"]
+    rolled = system.primitives[0].rotation
+    resting = np.r_[task.start.position[:2], float(np.abs(rolled[2]) @ half)]
+    xyzw = pin.Quaternion(rolled).coeffs()
+    camera = (resting, np.r_[xyzw[3], xyzw[:3]], 0.0)
+
+    def goal_clearance(check: bool):
+        s, _, _ = _cuboid_system(4, 7)
+        assert s.goal_link_check  # the default
+        s.goal_link_check = check
+        s.estimator.reset()
+        s.estimator.update(0.0, camera, s.home_tips, np.zeros((3, 3)))
+        s._reach_now = s._reach_fn()
+        s._make_primitives()
+        assert [p.kind for p in s.primitives] == ["goal"]
+        plan = s._hinge_plan
+        fingers = list(plan.fingers)
+        targets = s.home_tips.copy()
+        targets[fingers] = task.goal.position + plan.tips_local @ s.goal_rotation.T
+        q, residual = s._finger_reach.solve(s._q, targets)
+        assert np.all(residual[fingers] < 1e-3)
+        reach = s._finger_reach
+        return plan.fingers, [
+            reach.link_clearance(q, i, task.goal.position, s.goal_rotation, half) for i in fingers
+        ]
+
+    fingers, clearance = goal_clearance(False)
+    assert fingers == (1, 2) and clearance[0] < LINK_RADIUS_M, clearance
+    fingers, clearance = goal_clearance(True)
+    assert min(clearance) >= LINK_RADIUS_M, (fingers, clearance)

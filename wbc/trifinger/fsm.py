@@ -257,6 +257,14 @@ class TriFingerSystem:
         #: but 0 / 6 / 18 0.008 / 0.014 / 0.051 -> 0.027 / 0.026 / 0.087 and goal 2, after
         #: drops, 0.060 -> 0.43); compensating only predicted rolls <= 8 mm: 0.0898
         self.roll_compensation = False
+        #: the cuboid at level 4, a goal hinge: first look for one whose fingers' lower links
+        #: clear the cuboid at the goal pose in the goal orientation, then (none found) for one
+        #: that clears it at the goal in its orientation now. L4 goal 7 after its roll: finger
+        #: 1's lower link lay on the cuboid at the goal and held it 40 deg off across the
+        #: hinge line. On the 20 level-4 goals mean 0.0680 -> 0.0590 (goals 5 / 19 0.040 /
+        #: 0.320 -> 0.013 / 0.157, goal 7 0.117 -> 0.126, the rest unchanged). Only the goal
+        #: orientation (no second pass): 0.0837, with a drop on goal 16
+        self.goal_link_check = True
         self.tip_velocities = np.zeros((3, 3))
         self.touch = np.zeros(3)
         self.t = 0.0
@@ -451,29 +459,34 @@ class TriFingerSystem:
     def _cuboid_hinge(self, max_swing: float = HINGE_MAX_SWING_RAD) -> GraspPlan | None:
         """The cuboid at level 4: the first of :meth:`_hinge_options` (swing at most
         ``max_swing`` [rad]) where it lies that both fingers reach, here and at the goal
-        pose. None if there is none."""
+        pose, their lower links clear of the cuboid there (see :attr:`goal_link_check`).
+        None if there is none."""
         est = self.estimator.estimate
         reach = self._reach_now
-        for _, axis, offset in self._hinge_options(est.rotation, est.position, max_swing):
-            plan = plan_hinge_grasp(
-                self.ctrl.object_half_sizes,
-                est.position,
-                est.rotation,
-                axis,
-                offset,
-                tip_radius=self.ctrl.tip_radius,
-                goal_position=self.goal.position,
-                goal_rotation=self.goal_rotation,
-                reach=reach,
-                # (the object at the goal as the obstacle, in its orientation now, not the
-                # goal's: with the goal orientation the 20 level-4 goals went from mean 0.0680
-                # to 0.0837, success 30 -> 40 %, goal 16 dropped; so not changed)
-                reach_at_goal=None if reach is None else self._reach_fn(self.goal.position),
-            )
-            if plan.unreachable == 0 and not self._rolls_off(
-                plan, axis, self.goal.position, self.goal_rotation
-            ):
-                return self._compensated(plan, axis) if self.roll_compensation else plan
+        checks = [None]
+        if reach is not None:
+            checks = [self._reach_fn(self.goal.position)]
+            if self.goal_link_check:
+                checks.insert(0, self._reach_fn(self.goal.position, self.goal_rotation))
+        options = self._hinge_options(est.rotation, est.position, max_swing)
+        for reach_at_goal in checks:
+            for _, axis, offset in options:
+                plan = plan_hinge_grasp(
+                    self.ctrl.object_half_sizes,
+                    est.position,
+                    est.rotation,
+                    axis,
+                    offset,
+                    tip_radius=self.ctrl.tip_radius,
+                    goal_position=self.goal.position,
+                    goal_rotation=self.goal_rotation,
+                    reach=reach,
+                    reach_at_goal=reach_at_goal,
+                )
+                if plan.unreachable == 0 and not self._rolls_off(
+                    plan, axis, self.goal.position, self.goal_rotation
+                ):
+                    return self._compensated(plan, axis) if self.roll_compensation else plan
         return None
 
     def _compensated(self, plan: GraspPlan, axis: int) -> GraspPlan:
