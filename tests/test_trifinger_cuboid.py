@@ -627,3 +627,31 @@ def test_level4_cuboid_goal_hinge_keeps_the_lower_links_off_it_at_the_goal():
     assert fingers == (1, 2) and clearance[0] < LINK_RADIUS_M, clearance
     fingers, clearance = goal_clearance(True)
     assert min(clearance) >= LINK_RADIUS_M, (fingers, clearance)
+
+
+def test_level4_cuboid_far_goal_is_rolled_on_the_way_over_it():
+    """L4 goal 11 (the goal 21 cm away, a roll first): with roll_carry (the default) the roll
+    is set down at the goal's x, y, at ROLL_HEIGHT_M while it rolls, and both fingers reach
+    their contacts there in the rolled orientation; without it the roll is where it lies
+    (NaN x, y). Goal 7 (6 cm away) rolls where it lies either way."""
+    from wbc.trifinger.hinge import ROLL_HEIGHT_M
+
+    system, task, half = _cuboid_system(4, 11)
+    assert system.roll_carry
+    system._make_primitives()
+    (prim,) = system.primitives
+    assert prim.kind == "turn" and prim.place
+    np.testing.assert_allclose(prim.position, np.r_[task.goal.position[:2], ROLL_HEIGHT_M])
+    plan = system._hinge_plan
+    fingers = list(plan.fingers)
+    targets = system.home_tips.copy()
+    targets[fingers] = prim.position + plan.tips_local @ prim.rotation.T
+    np.testing.assert_array_less(_reached_by_ik(system, fingers, targets[fingers]), 0.004)
+    system, _, _ = _cuboid_system(4, 11)
+    system.roll_carry = False
+    system._make_primitives()
+    assert np.all(np.isnan(system.primitives[0].position[:2]))
+    system, _, _ = _cuboid_system(4, 7)
+    system._make_primitives()
+    assert system.primitives[0].kind == "turn"
+    assert np.all(np.isnan(system.primitives[0].position[:2]))

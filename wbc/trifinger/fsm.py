@@ -145,6 +145,7 @@ _VIA_STEP_M = 0.02  # cuboid: ... on a grid of this spacing [m]
 _VIA_TRIES = 25  # cuboid: at most this many intermediate points checked (least detour first)
 _VIA_MARGIN_M = 0.02  # cuboid: the contacts reachable this much beyond the move's end too [m]
 _FACING_COS = 0.0  # cuboid: a face turned further from a finger is out of its reach [-]
+_ROLL_CARRY_MIN_M = 0.08  # cuboid L4: a goal this far off: roll it over there [m]
 _FALLBACK_TICKS = 10  # cuboid: this many fallback ticks in a row while held: back to Reset
 _VIA_DONE_M = 0.02  # cuboid: the object this close to the last intermediate: no second carry [m]
 #: cuboid, levels 1-3: if no intermediate point works with the cuboid turned as it is, these
@@ -265,6 +266,14 @@ class TriFingerSystem:
         #: 0.320 -> 0.013 / 0.157, goal 7 0.117 -> 0.126, the rest unchanged). Only the goal
         #: orientation (no second pass): 0.0837, with a drop on goal 16
         self.goal_link_check = True
+        #: the cuboid at level 4, a roll regrasp with the goal far: roll it on the way over
+        #: the goal and set it down there (:meth:`_cuboid_roll`). The goals that need a roll
+        #: ran out of time: the last grasp began 12 s in, and carried 18-21 cm (L4 goals 1
+        #: and 11) the cuboid was still 15 mm / 46 deg off at 15 s. On the 20 level-4 goals
+        #: mean 0.0590 -> 0.0585, median 0.0445 -> 0.0301, success 35 -> 55 % (goals 1 / 8 /
+        #: 11 / 12 / 16 / 17 0.041 / 0.096 / 0.158 / 0.077 / 0.070 / 0.044 -> 0.016 / 0.020 /
+        #: 0.110 / 0.014 / 0.015 / 0.029; goals 10 / 14 0.101 / 0.014 -> 0.256 / 0.129)
+        self.roll_carry = True
         self.tip_velocities = np.zeros((3, 3))
         self.touch = np.zeros(3)
         self.t = 0.0
@@ -412,10 +421,8 @@ class TriFingerSystem:
         else:
             # no hinge from this face: roll it onto the long face that has one (hung
             # from its end faces, it swings over as it comes off the table), put it down
-            self._hinge_plan, rolled = roll
-            self.primitives = [
-                Primitive("turn", np.r_[np.nan, np.nan, ROLL_HEIGHT_M], rolled, None, True)
-            ]
+            self._hinge_plan, rolled, at = roll
+            self.primitives = [Primitive("turn", at, rolled, None, True)]
             return
         if self.rolling_check:
             # every hinge and roll rolls a contact off its face: the first of them after all
@@ -559,13 +566,29 @@ class TriFingerSystem:
             self.ctrl.tip_radius, plan.normals_local, swung, rotation, rots[0], rots[1]
         )
 
-    def _cuboid_roll(self) -> tuple[GraspPlan, np.ndarray] | None:
+    def _cuboid_roll(self) -> tuple[GraspPlan, np.ndarray, np.ndarray] | None:
         """The cuboid at level 4 with no goal hinge where it lies: the first regrasp of
         :func:`~wbc.trifinger.hinge.roll_options` that both fingers reach (hung from its end
-        faces). (plan, orientation to set it down in), or None if there is none."""
+        faces). With :attr:`roll_carry` and the goal more than _ROLL_CARRY_MIN_M away it
+        is rolled on the way over the goal and set down there, if the fingers reach it
+        there too (else where it lies). (plan, orientation to set it down in, where it
+        rolls (3,) [m]: NaN x, y where it lies), or None if there is none."""
+        est = self.estimator.estimate
+        here = np.r_[np.nan, np.nan, ROLL_HEIGHT_M]
+        over = np.r_[self.goal.position[:2], ROLL_HEIGHT_M]
+        far = np.linalg.norm(self.goal.position[:2] - est.position[:2]) > _ROLL_CARRY_MIN_M
+        if self.roll_carry and far and self.reach_check and self._reach_now is not None:
+            found = self._cuboid_roll_at(over)
+            if found is not None:
+                return found
+        return self._cuboid_roll_at(here)
+
+    def _cuboid_roll_at(self, where: np.ndarray) -> tuple[GraspPlan, np.ndarray, np.ndarray] | None:
+        """:meth:`_cuboid_roll`, rolled at ``where`` (3,) [m] (NaN x, y: where it lies)."""
         est = self.estimator.estimate
         half = self.ctrl.object_half_sizes
         long = int(np.argmax(half))
+        moving = not np.isnan(where[0])
         options = roll_options(
             half,
             self.ctrl.tip_radius,
@@ -575,7 +598,7 @@ class TriFingerSystem:
             MAX_ROLLS - self._rolls,
         )
         reach = self._reach_now
-        at = np.r_[est.position[:2], ROLL_HEIGHT_M]
+        at = np.r_[where[:2], ROLL_HEIGHT_M] if moving else np.r_[est.position[:2], ROLL_HEIGHT_M]
         first = None
         for _, offset, end in options:
             plan = plan_hinge_grasp(
@@ -585,16 +608,18 @@ class TriFingerSystem:
                 long,
                 offset,
                 tip_radius=self.ctrl.tip_radius,
+                goal_position=at if moving else None,
                 goal_rotation=end,
                 reach=reach,
+                reach_at_goal=self._reach_fn(at, end) if moving else None,
             )
             if plan.unreachable or self._rolls_off(plan, long, at, end):
                 continue
-            rest = np.r_[est.position[:2], float(np.abs(end[2]) @ half)]
+            rest = np.r_[at[:2], float(np.abs(end[2]) @ half)]
             if not self.rolling_check or self._hinges_roll_off(rest, end):
-                first = first or (plan, end)  # its goal hinges would all roll off
+                first = first or (plan, end, where)  # its goal hinges would all roll off
                 continue
-            return plan, end
+            return plan, end, where
         return first
 
     def _hinges_roll_off(self, position: np.ndarray, rotation: np.ndarray) -> bool:
