@@ -44,6 +44,7 @@ from wbc.result import SolveResult
 from wbc.tasks import ContactForceTask, FrameTask, ObjectWrenchTask, SqueezeForceTask
 from wbc.tasks.base import Task
 from wbc.trifinger.grasp import is_elongated
+from wbc.trifinger.hinge import swing_gains, swing_state
 
 __all__ = [
     "GraspMode",
@@ -369,6 +370,18 @@ class TriFingerController:
         #: two fingers: drop the orientation command about the line through the contacts,
         #: which two point contacts cannot realise (the FSM sets it for the cuboid; default off)
         self.hinge_free = False
+        #: with hinge_free and two fingers: damp the object's swing about the line through
+        #: them with the force across the line (:func:`~wbc.trifinger.hinge.swing_gains`;
+        #: needs an estimate whose angular velocity has the swing's rate; default off)
+        self.swing_damping = False
+        #: the last swing state (:func:`~wbc.trifinger.hinge.swing_state`) and gains, or None
+        self.swing: tuple | None = None
+        #: the swing angle the damping regulates to: θ low-passed with this time constant [s]
+        #: (the contacts' patches hold the hung cuboid at rest up to ~15 deg off straight
+        #: down, L4 goal 0; regulated to straight down, it was pushed there all the time);
+        #: None: straight down
+        self.swing_rest_filter_s: float | None = 1.0
+        self._swing_rest: tuple[float, float] | None = None  # (θ [rad], t [s])
         #: the last commanded object wrench [N; N·m] (world, about the object centre)
         self.wrench_command = np.zeros(6)
         self._set_tip_gains(g.tip_kp, g.tip_kd)
@@ -453,7 +466,12 @@ class TriFingerController:
             )
 
     def object_wrench(
-        self, t: float, estimate, reference, free_axis: np.ndarray | None = None
+        self,
+        t: float,
+        estimate,
+        reference,
+        free_axis: np.ndarray | None = None,
+        swing: tuple | None = None,
     ) -> np.ndarray:
         """The holistic object command ``w*`` (6,) [N; N·m] and the object accelerations.
 
@@ -467,11 +485,22 @@ class TriFingerController:
                 (the line through two point contacts): its parts of the orientation error
                 (before the integral), the angular velocity error and the moment are
                 dropped. None: all three axes.
+            swing: ``(u, θ, θ̇, K)``: the swing about the hinge line
+                (:func:`~wbc.trifinger.hinge.swing_state`) and its gains
+                (:func:`~wbc.trifinger.hinge.swing_gains`); the command across the line
+                along u becomes ``−K [x, ẋ, θ, θ̇] / m`` plus the reference acceleration
+                and the integral (K[0] = m kp: the PD's stiffness is kept). None: the PID.
         """
         g = self.gains
         e_p = reference.position - estimate.position
         e_v = reference.velocity - estimate.velocity
         acc = self.object_pid(t, e_p, e_v, reference.acceleration)
+        if swing is not None:
+            u, theta, theta_rate, K = swing
+            rate_u = -float(e_v @ u)  # the centre's velocity across the line, relative
+            m = self.object_mass
+            extra = (K[1] - m * g.object_kd_xy) * rate_u + K[2] * theta + K[3] * theta_rate
+            acc = acc - (extra / m) * u
         e_r = pin.log3(reference.rotation @ estimate.rotation.T)
         e_w = reference.angular_velocity - estimate.angular_velocity
         if free_axis is not None:
@@ -496,10 +525,31 @@ class TriFingerController:
             wrench[3:] -= (wrench[3:] @ free_axis) * free_axis
         return wrench, acc, alpha
 
+    def _swing_feedback(self, t: float, estimate, line: np.ndarray) -> tuple | None:
+        """``swing`` of :meth:`object_wrench` for the object hung from the line through
+        ``line`` (2, 3) [m] (None where :func:`~wbc.trifinger.hinge.swing_state` is): θ from
+        its rest angle (:attr:`swing_rest_filter_s`). Sets :attr:`swing`."""
+        state = swing_state(estimate.position, line, estimate.angular_velocity, GRAVITY_MPS2)
+        if state is None:
+            return None
+        u, theta, theta_rate, length, d, g_across = state
+        rest = 0.0  # straight down
+        if self.swing_rest_filter_s is not None:
+            rest, t_rest = (theta, t) if self._swing_rest is None else self._swing_rest
+            rest += min(1.0, (t - t_rest) / self.swing_rest_filter_s) * (theta - rest)
+            self._swing_rest = (rest, t)
+        inertia = float(d @ self.object_inertia_world(estimate.rotation) @ d)
+        g = self.gains
+        K = swing_gains(self.object_mass, inertia, length, g_across, g.object_kp_xy, g.object_kd_xy)
+        self.swing = state + (K,)
+        return u, theta - rest, theta_rate, K
+
     def object_inertia_world(self, rotation: np.ndarray) -> np.ndarray:
         return rotation @ self.object_inertia @ rotation.T
 
-    def set_grasp_references(self, t: float, estimate, reference, tips_world, normals_world):
+    def set_grasp_references(
+        self, t: float, estimate, reference, tips_world, normals_world, line_points=None
+    ):
         """References of one tick in contact.
 
         Args:
@@ -508,6 +558,8 @@ class TriFingerController:
             reference: the object reference (see :meth:`object_wrench`).
             tips_world: (n, 3) where the fingers in contact belong on the object [m].
             normals_world: (n, 3) outward face normals at those places.
+            line_points: (2, 3) where the two fingertips are [m], for the line the object
+                swings about (:attr:`swing_damping`); default ``tips_world``.
         """
         self.set_normals(normals_world)
         r = tips_world - estimate.position
@@ -518,7 +570,13 @@ class TriFingerController:
                 # hangs from it); that part of the orientation command is dropped
                 d = tips_world[1] - tips_world[0]
                 free = d / max(float(np.linalg.norm(d)), 1e-9)
-            wrench, acc, alpha = self.object_wrench(t, estimate, reference, free)
+            swing = None
+            if free is not None and self.swing_damping:
+                line = tips_world if line_points is None else np.asarray(line_points)
+                swing = self._swing_feedback(t, estimate, line)
+            if swing is None:
+                self.swing = self._swing_rest = None
+            wrench, acc, alpha = self.object_wrench(t, estimate, reference, free, swing)
             self.wrench_command = wrench
             self.wrench_task.set_object_center(estimate.position)
             self.wrench_task.set_target(wrench)

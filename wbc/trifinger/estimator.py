@@ -79,7 +79,14 @@ class ObjectEstimator:
         line_frame: with two contacts, the orientation follows the line through the tips
             (see the module notes); False: it is the filtered camera's.
         roll_max_age_s: with ``line_frame``, camera samples older than this [s] (now minus
-            the capture time) do not correct the turn about the line.
+            the capture time) do not correct the turn about the line; with ``swing_rate``,
+            nor give its rate.
+        swing_rate: with two contacts, the angular velocity about the line through the tips
+            (the object's swing between them, which the tips do not see) is the camera's:
+            the turn about the line between two successive samples, each at most
+            ``roll_max_age_s`` old and at most ``swing_rate_max_dt_s`` apart, over their
+            interval; zero without such samples. False: zero.
+        swing_rate_max_dt_s: see ``swing_rate`` [s].
     """
 
     def __init__(
@@ -89,15 +96,21 @@ class ObjectEstimator:
         *,
         line_frame: bool = False,
         roll_max_age_s: float = 0.02,
+        swing_rate: bool = False,
+        swing_rate_max_dt_s: float = 0.005,
     ):
         if not (0.0 < filter_gain <= 1.0):
             raise InvalidInput(f"filter_gain must be in (0, 1], got {filter_gain!r}")
         if not (roll_max_age_s >= 0.0):
             raise InvalidInput(f"roll_max_age_s must be >= 0 [s], got {roll_max_age_s!r}")
+        if not (swing_rate_max_dt_s > 0.0):
+            raise InvalidInput(f"swing_rate_max_dt_s must be > 0 [s], got {swing_rate_max_dt_s!r}")
         self.filter_gain = float(filter_gain)
         self.history_s = float(history_s)
         self.line_frame = bool(line_frame)
         self.roll_max_age_s = float(roll_max_age_s)
+        self.swing_rate = bool(swing_rate)
+        self.swing_rate_max_dt_s = float(swing_rate_max_dt_s)
         self.reset()
 
     def reset(self) -> None:
@@ -109,6 +122,9 @@ class ObjectEstimator:
         self._off_p = np.zeros(3)
         self._off_R = np.eye(3)
         self._line_R = np.eye(3)
+        self._last_sample: tuple[float, np.ndarray] | None = None  # (stamp [s], rotation)
+        self._swing_w = np.zeros(3)  # the camera's angular velocity [rad/s] ...
+        self._swing_t = -np.inf  # ... from the sample of this stamp [s]
         self.estimate = ObjectEstimate(np.zeros(3), np.eye(3), np.zeros(3), np.zeros(3))
 
     def _tip_frame(self, tips: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -160,8 +176,17 @@ class ObjectEstimator:
         new = stamp > self._stamp
         k = self.filter_gain
         if new:
-            self._stamp = stamp
             r_cam = _quat_to_rotation(q_cam)
+            last = self._last_sample
+            if (
+                last is not None
+                and t - stamp <= self.roll_max_age_s
+                and stamp - last[0] <= self.swing_rate_max_dt_s
+            ):
+                self._swing_w = pin.log3(r_cam @ last[1].T) / (stamp - last[0])
+                self._swing_t = stamp
+            self._last_sample = (stamp, r_cam)
+            self._stamp = stamp
             if self._free_p is None:
                 self._free_p, self._free_R = p_cam.copy(), r_cam
             else:
@@ -196,9 +221,12 @@ class ObjectEstimator:
             omega = np.linalg.lstsq(A, (v_tips - v_mean).reshape(-1), rcond=None)[0]
         elif len(f) == 2:
             # v_1 − v_0 = ω × d gives ω across the line d between the tips (minimum norm);
-            # the turn about that line (the object swinging between the fingers) is not seen
+            # the turn about that line (the object swinging between the fingers) is not
+            # seen, unless a fresh camera gives it (swing_rate)
             d = tips[f[1]] - tips[f[0]]
             omega = cross(d, v_tips[1] - v_tips[0]) / float(d @ d)
+            if self.swing_rate and t - self._swing_t <= self.roll_max_age_s:
+                omega = omega + (self._swing_w @ d) / float(d @ d) * d
         velocity = v_mean + cross(omega, position - centre)
         self.estimate = ObjectEstimate(position, rotation, velocity, omega)
         return self.estimate

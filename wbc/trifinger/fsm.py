@@ -274,6 +274,15 @@ class TriFingerSystem:
         #: 11 / 12 / 16 / 17 0.041 / 0.096 / 0.158 / 0.077 / 0.070 / 0.044 -> 0.016 / 0.020 /
         #: 0.110 / 0.014 / 0.015 / 0.029; goals 10 / 14 0.101 / 0.014 -> 0.256 / 0.129)
         self.roll_carry = True
+        #: the cuboid at level 4, hung from its hinge: the controller damps its swing about
+        #: the hinge line (:attr:`TriFingerController.swing_damping`), except while the
+        #: resting finger nudges it (the nudging tip is a stop the swing model does not know).
+        #: Off: it damps the swing (L4 goal 13: ±7.5 deg at 0.45 s, undamped, to still within
+        #: ~1 s), but the cuboid then rests where the contacts' friction holds it, and on the
+        #: 20 level-4 goals (v5 code, mean 0.0585) it was 0.0807 (swing regulated to straight
+        #: down; goal 18 dropped 0.051 -> 0.40, goal 0 0.008 -> 0.072, goal 3 0.031 -> 0.011),
+        #: 0.0678 with the nudge off too; at 2d3678d (0.0590), regulated to its 1 s mean: 0.0727
+        self.swing_damping = False
         self.tip_velocities = np.zeros((3, 3))
         self.touch = np.zeros(3)
         self.t = 0.0
@@ -1084,9 +1093,25 @@ class TriFingerSystem:
     def _update_goal(self, _ctx=None) -> None:
         est = self.estimator.estimate
         reference = self._ref(self.t)
+        # the swing is damped once hung at the goal (the reference done; on the way it comes
+        # off the table and rolls, which the swing model does not know), but not once a
+        # nudging tip comes onto a face (a stop the model does not know either)
+        nudge = getattr(self, "_nudge", None)
+        self.ctrl.swing_damping = (
+            self.cuboid_l4
+            and self.swing_damping
+            and self._current_primitive().kind == "goal"
+            and self._ref.done(self.t)
+            and (nudge is None or (nudge._leg < 2 and not nudge.retracting))
+        )
+        # ... from the swing's rate about the line, which the fingertips do not see: the
+        # camera's (the ideal camera at level 4, a sample every tick)
+        self.estimator.swing_rate = self.ctrl.swing_damping
         tips = est.position + self._tips_local @ est.rotation.T
         normals = self._normals_local @ est.rotation.T
-        self.ctrl.set_grasp_references(self.t, est, reference, tips, normals)
+        self.ctrl.set_grasp_references(
+            self.t, est, reference, tips, normals, line_points=self.tips[list(self.plan.fingers)]
+        )
         if self.plan.resting:
             r = list(self.plan.resting)
             self.ctrl.set_free_targets(self.home_tips, fingers=r)

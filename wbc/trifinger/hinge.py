@@ -67,6 +67,9 @@ __all__ = [
     "compensated_contacts",
     "nudge_candidates",
     "Nudge",
+    "SWING_DAMPING_RATIO",
+    "swing_state",
+    "swing_gains",
 ]
 
 HINGE_FACE_SIN = 0.3  #: its faces this close to vertical where it lies [-]
@@ -90,6 +93,8 @@ MAX_ROLLS = 2  #: at most this many rolls onto another long face per episode
 #: plus 4 mm of the prediction's error
 ROLL_PAST_EDGE_M = 0.010
 COMPENSATE_SHARE = 0.8  #: compensated contacts within this share of a face's half sizes
+#: the damping ratio the swing about the hinge line is given (:func:`swing_gains`) [-]
+SWING_DAMPING_RATIO = 0.4
 
 _Z = np.array([0.0, 0.0, 1.0])
 
@@ -387,3 +392,87 @@ class Nudge:
             start = tip if self._leg == 0 else traj.end
             self._traj = traj = MinJerk.with_speed(start, end, t, speed, 0.2)
         return traj(t)
+
+
+def swing_state(
+    center: np.ndarray,
+    tips: np.ndarray,
+    angular_velocity: np.ndarray,
+    gravity_mps2: float = 9.81,
+) -> tuple[np.ndarray, float, float, float, np.ndarray, float] | None:
+    """The swing of an object hung from the line through two fingertips ``tips`` (2, 3) [m],
+    its centre of mass at ``center`` (3,) [m], turning at ``angular_velocity`` (3,) [rad/s].
+
+    Returns:
+        (u, θ, θ̇, l, d, g⊥): u (3,) the horizontal unit direction across the line in which
+        a force at the line turns the object by +θ about d; θ [rad] the swing about the line
+        direction d (3,) from hanging straight down; θ̇ = ω·d [rad/s]; l [m] the distance of
+        the centre from the line; g⊥ [m/s²] the part of gravity across the line. None when
+        the line is within 0.1 rad of vertical or the centre within 0.5 mm of the line
+        (then gravity does not swing it).
+    """
+    d = tips[1] - tips[0]
+    d = d / max(float(np.linalg.norm(d)), 1e-12)
+    z = np.array([0.0, 0.0, 1.0])
+    z_across = z - d[2] * d
+    g_share = float(np.linalg.norm(z_across))
+    if g_share < 0.1:
+        return None
+    z_across /= g_share
+    u = np.cross(d, z_across)
+    mid = tips.mean(axis=0)
+    r = center - mid
+    r = r - (r @ d) * d  # from the line to the centre, across the line
+    length = float(np.linalg.norm(r))
+    if length < 5e-4:
+        return None
+    theta = float(np.arctan2(-(r @ u), -(r @ z_across)))
+    return u, theta, float(angular_velocity @ d), length, d, gravity_mps2 * g_share
+
+
+def swing_gains(
+    mass_kg: float,
+    inertia_kgm2: float,
+    length_m: float,
+    gravity_mps2: float,
+    kp: float,
+    kd: float,
+    damping_ratio: float = SWING_DAMPING_RATIO,
+) -> np.ndarray:
+    """State feedback (4,) ``F = −K [x, ẋ, θ, θ̇]`` [N] for an object (``mass_kg``, moment
+    of inertia ``inertia_kgm2`` about the axis through its centre along the line) hung
+    ``length_m`` below a line, with a force F across the line applied at the line; x [m]
+    is the centre's position error across the line, θ [rad] its swing from straight down.
+
+    Linearised, with ω² = m g l / I: ``m ẍ = F`` and ``I θ̈ = −m g l θ + l F``. A position
+    PD ``F = −m (kp x + kd ẋ)`` alone leaves the swing undamped (±jω), and two point
+    contacts have no torsional friction to damp it. The gains place the poles at the
+    PD's, roots of s² + kd s + kp, and the swing's at damping ``damping_ratio`` with its
+    natural frequency ω (Ackermann's formula). K[0] is m kp, the PD's own stiffness.
+
+    Raises:
+        InvalidInput: a non-positive mass, inertia, length or gravity, or a damping ratio
+            outside (0, 1].
+    """
+    values = {
+        "mass_kg": mass_kg,
+        "inertia_kgm2": inertia_kgm2,
+        "length_m": length_m,
+        "gravity_mps2": gravity_mps2,
+    }
+    for name, value in values.items():
+        if not (np.isfinite(value) and value > 0.0):
+            raise InvalidInput(f"{name} must be finite and > 0, got {value!r}")
+    if not (0.0 < damping_ratio <= 1.0):
+        raise InvalidInput(f"damping_ratio must be in (0, 1], got {damping_ratio!r}")
+    m, inertia, length = float(mass_kg), float(inertia_kgm2), float(length_m)
+    w2 = m * gravity_mps2 * length / inertia
+    A = np.zeros((4, 4))
+    A[0, 1] = A[2, 3] = 1.0
+    A[3, 2] = -w2
+    B = np.array([0.0, 1.0 / m, 0.0, length / inertia])
+    # the closed loop's characteristic polynomial (s² + kd s + kp)(s² + 2ζω s + ω²)
+    poly = np.polymul([1.0, kd, kp], [1.0, 2.0 * damping_ratio * np.sqrt(w2), w2])
+    phi = sum(c * np.linalg.matrix_power(A, 4 - k) for k, c in enumerate(poly))
+    ctrb = np.column_stack([B, A @ B, A @ A @ B, A @ A @ A @ B])
+    return np.linalg.solve(ctrb.T, np.eye(4)[3]) @ phi
