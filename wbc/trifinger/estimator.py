@@ -179,7 +179,8 @@ class ObjectEstimator:
             r_cam = _quat_to_rotation(q_cam)
             last = self._last_sample
             if (
-                last is not None
+                self.swing_rate
+                and last is not None
                 and t - stamp <= self.roll_max_age_s
                 and stamp - last[0] <= self.swing_rate_max_dt_s
             ):

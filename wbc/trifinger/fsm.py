@@ -295,6 +295,7 @@ class TriFingerSystem:
         self._last_touch_t = 0.0
         self._touch_since: float | None = None
         self._held_since: float | None = None
+        self._nudge: Nudge | None = None
         s = {
             "reset": State(3.0, on_enter=self._enter_reset, on_update=self._update_free),
             "align": State(3.0, on_enter=self._enter_align, on_update=self._update_free),
@@ -1087,7 +1088,7 @@ class TriFingerSystem:
         self._last_touch_t = self.t
         self._held_since = None
         self._fallback_run = 0
-        self._nudge: Nudge | None = None
+        self._nudge = None
         self._nudges = 0
 
     def _update_goal(self, _ctx=None) -> None:
@@ -1096,13 +1097,12 @@ class TriFingerSystem:
         # the swing is damped once hung at the goal (the reference done; on the way it comes
         # off the table and rolls, which the swing model does not know), but not once a
         # nudging tip comes onto a face (a stop the model does not know either)
-        nudge = getattr(self, "_nudge", None)
         self.ctrl.swing_damping = (
             self.cuboid_l4
             and self.swing_damping
             and self._current_primitive().kind == "goal"
             and self._ref.done(self.t)
-            and (nudge is None or (nudge._leg < 2 and not nudge.retracting))
+            and (self._nudge is None or not self._nudge.on_face)
         )
         # ... from the swing's rate about the line, which the fingertips do not see: the
         # camera's (the ideal camera at level 4, a sample every tick)

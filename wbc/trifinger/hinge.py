@@ -370,6 +370,12 @@ class Nudge:
         legs = [(above, speed_mps), (pre, speed_mps), (tip_w, 0.05), (turned, 0.02)]
         return cls(legs, normal_local, error_rad)
 
+    @property
+    def on_face(self) -> bool:
+        """The tip is on its way onto the face, on it, or backing off it (the legs after the
+        pre-push point)."""
+        return self.retracting or self._leg >= 2
+
     def update(self, t: float, tip: np.ndarray, rotation: np.ndarray, error_rad: float):
         """The fingertip target at time ``t`` [s] for the tip now at ``tip`` [m], the cuboid
         at ``rotation`` and ``error_rad`` [rad] off the goal: (p, v, a) (3,) each, or None
@@ -413,8 +419,7 @@ def swing_state(
     """
     d = tips[1] - tips[0]
     d = d / max(float(np.linalg.norm(d)), 1e-12)
-    z = np.array([0.0, 0.0, 1.0])
-    z_across = z - d[2] * d
+    z_across = _Z - d[2] * d
     g_share = float(np.linalg.norm(z_across))
     if g_share < 0.1:
         return None
