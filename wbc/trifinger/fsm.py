@@ -584,21 +584,24 @@ class TriFingerSystem:
         there too (else where it lies). (plan, orientation to set it down in, where it
         rolls (3,) [m]: NaN x, y where it lies), or None if there is none."""
         est = self.estimator.estimate
-        here = np.r_[np.nan, np.nan, ROLL_HEIGHT_M]
-        over = np.r_[self.goal.position[:2], ROLL_HEIGHT_M]
         far = np.linalg.norm(self.goal.position[:2] - est.position[:2]) > _ROLL_CARRY_MIN_M
         if self.roll_carry and far and self.reach_check and self._reach_now is not None:
-            found = self._cuboid_roll_at(over)
+            found = self._cuboid_roll_at(np.r_[self.goal.position[:2], ROLL_HEIGHT_M])
             if found is not None:
                 return found
-        return self._cuboid_roll_at(here)
+        return self._cuboid_roll_at(None)
 
-    def _cuboid_roll_at(self, where: np.ndarray) -> tuple[GraspPlan, np.ndarray, np.ndarray] | None:
-        """:meth:`_cuboid_roll`, rolled at ``where`` (3,) [m] (NaN x, y: where it lies)."""
+    def _cuboid_roll_at(
+        self, over: np.ndarray | None
+    ) -> tuple[GraspPlan, np.ndarray, np.ndarray] | None:
+        """:meth:`_cuboid_roll`, rolled at ``over`` (3,) [m] (checked for reach there), or
+        where it lies (None)."""
         est = self.estimator.estimate
         half = self.ctrl.object_half_sizes
         long = int(np.argmax(half))
-        moving = not np.isnan(where[0])
+        moving = over is not None
+        at = over if moving else np.r_[est.position[:2], ROLL_HEIGHT_M]
+        where = at if moving else np.r_[np.nan, np.nan, ROLL_HEIGHT_M]  # the primitive's
         options = roll_options(
             half,
             self.ctrl.tip_radius,
@@ -608,7 +611,6 @@ class TriFingerSystem:
             MAX_ROLLS - self._rolls,
         )
         reach = self._reach_now
-        at = np.r_[where[:2], ROLL_HEIGHT_M] if moving else np.r_[est.position[:2], ROLL_HEIGHT_M]
         first = None
         for _, offset, end in options:
             plan = plan_hinge_grasp(
