@@ -85,6 +85,7 @@ from .hinge import (
     NUDGE_CLEARANCE_M,
     NUDGE_RAD,
     NUDGES,
+    PIVOT_MAX_SWING_RAD,
     ROLL_HEIGHT_M,
     Nudge,
     compensated_contacts,
@@ -98,6 +99,7 @@ from .hinge import (
 )
 from .primitives import (
     MinJerk,
+    PivotReference,
     PoseReference,
     Primitive,
     decompose_rotation,
@@ -146,6 +148,9 @@ _VIA_TRIES = 25  # cuboid: at most this many intermediate points checked (least 
 _VIA_MARGIN_M = 0.02  # cuboid: the contacts reachable this much beyond the move's end too [m]
 _FACING_COS = 0.0  # cuboid: a face turned further from a finger is out of its reach [-]
 _ROLL_CARRY_MIN_M = 0.08  # cuboid L4: a goal this far off: roll it over there [m]
+_PIVOT_MIN_RAD = float(np.radians(40.0))  # cuboid L4: a hinge swinging it more: pivot [rad]
+_PIVOT_REST_M = 0.003  # cuboid L4: ... if its centre is this close to resting height [m]
+_PIVOT_RATE_RADPS = 1.0  # cuboid L4: the pivot's mean rate [rad/s]
 _FALLBACK_TICKS = 10  # cuboid: this many fallback ticks in a row while held: back to Reset
 _VIA_DONE_M = 0.02  # cuboid: the object this close to the last intermediate: no second carry [m]
 #: cuboid, levels 1-3: if no intermediate point works with the cuboid turned as it is, these
@@ -283,6 +288,9 @@ class TriFingerSystem:
         #: down; goal 18 dropped 0.051 -> 0.40, goal 0 0.008 -> 0.072, goal 3 0.031 -> 0.011),
         #: 0.0678 with the nudge off too; at 2d3678d (0.0590), regulated to its 1 s mean: 0.0727
         self.swing_damping = False
+        #: the cuboid at level 4, a goal hinge that swings it far as it leaves the table: turn
+        #: it up about its far bottom edge first (:meth:`_pivot`)
+        self.pivot = True
         self.tip_velocities = np.zeros((3, 3))
         self.touch = np.zeros(3)
         self.t = 0.0
@@ -422,7 +430,7 @@ class TriFingerSystem:
         roll = self._cuboid_roll() if self._rolls < MAX_ROLLS else None
         if roll is None:
             # no roll helps (the goal stands it on an end): a hinge with a larger swing
-            self._hinge_plan = self._cuboid_hinge(HINGE_LAST_SWING_RAD)
+            self._hinge_plan = self._cuboid_hinge(max(HINGE_LAST_SWING_RAD, self._max_swing()))
             if self._hinge_plan is not None:
                 self.primitives = [
                     Primitive("goal", self.goal.position, self.goal_rotation, None, False)
@@ -459,11 +467,18 @@ class TriFingerSystem:
         turned = np.stack([pin.exp3(z * a) @ rotation for a in yaws])
         return turned[int(np.argmin(rotation_angles(self.goal_rotation, turned)))]
 
+    def _max_swing(self) -> float:
+        """The largest swing [rad] of a goal hinge as the cuboid comes off the table: with
+        the :attr:`pivot` it is stood up about an edge first, and comes off at rest."""
+        return PIVOT_MAX_SWING_RAD if self.pivot else HINGE_MAX_SWING_RAD
+
     def _hinge_options(
-        self, rotation: np.ndarray, position: np.ndarray, max_swing: float = HINGE_MAX_SWING_RAD
+        self, rotation: np.ndarray, position: np.ndarray, max_swing: float | None = None
     ) -> list[tuple[float, int, np.ndarray]]:
         """:func:`~wbc.trifinger.hinge.hinge_options` of the cuboid resting at ``rotation``,
-        ``position`` [m], for this goal."""
+        ``position`` [m], for this goal (a swing of at most ``max_swing`` [rad], default
+        :meth:`_max_swing`)."""
+        max_swing = self._max_swing() if max_swing is None else max_swing
         return hinge_options(
             self.ctrl.object_half_sizes,
             self.ctrl.tip_radius,
@@ -473,9 +488,9 @@ class TriFingerSystem:
             max_swing,
         )
 
-    def _cuboid_hinge(self, max_swing: float = HINGE_MAX_SWING_RAD) -> GraspPlan | None:
+    def _cuboid_hinge(self, max_swing: float | None = None) -> GraspPlan | None:
         """The cuboid at level 4: the first of :meth:`_hinge_options` (swing at most
-        ``max_swing`` [rad]) where it lies that both fingers reach, here and at the goal
+        ``max_swing`` [rad], default :meth:`_max_swing`) where it lies that both fingers reach, here and at the goal
         pose, their lower links clear of the cuboid there (see :attr:`goal_link_check`).
         None if there is none."""
         est = self.estimator.estimate
@@ -609,6 +624,7 @@ class TriFingerSystem:
             est.position,
             self.goal_rotation,
             MAX_ROLLS - self._rolls,
+            self._max_swing(),
         )
         reach = self._reach_now
         first = None
@@ -1047,11 +1063,14 @@ class TriFingerSystem:
             rotation = self._yawed(rotation, self._carry_yaw(prim))  # turned on the carry
         turn = float(np.linalg.norm(pin.log3(rotation @ est.rotation.T)))
         turn_segment = None
+        pivot = None
+        start_r, start_t = est.rotation, self.t
         if prim.kind == "centre":
             # two fingers (a hinge through their contacts): slide it along the table, pressed
             # down a little (the table keeps it from swinging about the hinge)
             waypoints = [est.position, np.r_[position[:2], est.position[2] - _SLIDE_PRESS_M]]
             rotation = est.rotation
+            start_r = est.rotation
         elif self._central_turn() and turn > _CENTRAL_TURN_MIN_RAD:
             # up where it is, over to the turn point, turn there (the fingers have the most
             # torque to spare near the arena centre), then on to the goal
@@ -1067,12 +1086,23 @@ class TriFingerSystem:
             if np.linalg.norm(position - centre) > 1e-3:
                 waypoints.append(position)
         else:
+            pivot = self._pivot() if self.cuboid_l4 and prim.kind == "goal" else None
+            if pivot is not None:
+                # a hinge far from the centre: first turned up about its far bottom edge,
+                # which stays on the table, until it hangs at rest from the line; lifted
+                # from there (lifted at once it swings up to 80 deg and slides in the grip)
+                point, axis, angle, pivot_s = pivot
+                start_p = point + pin.exp3(axis * angle) @ (est.position - point)
+                start_r = pin.exp3(axis * angle) @ est.rotation
+                start_t = self.t + pivot_s
+            else:
+                start_p, start_r, start_t = est.position, est.rotation, self.t
             # lift off the table first, travel above it, then down to the goal height
-            lift = max(est.position[2], position[2]) + _LIFT_M
-            far = np.linalg.norm(position[:2] - est.position[:2]) > 0.01
-            waypoints = [est.position]
+            lift = max(start_p[2], position[2]) + _LIFT_M
+            far = np.linalg.norm(position[:2] - start_p[:2]) > 0.01
+            waypoints = [start_p]
             if far or self.cuboid_l4:
-                waypoints += [np.r_[est.position[:2], lift], np.r_[position[:2], lift]]
+                waypoints += [np.r_[start_p[:2], lift], np.r_[position[:2], lift]]
             waypoints.append(position)
             if self.cuboid_l4 and prim.kind == "goal":
                 # the cuboid turns up there, clear of the table (it swings from its hinge
@@ -1080,18 +1110,56 @@ class TriFingerSystem:
                 turn_segment = 1
         self._ref = PoseReference(
             np.array(waypoints),
-            est.rotation,
+            start_r,
             rotation,
-            self.t,
+            start_t,
             self.gains.object_speed_mps,
             self.gains.rotation_speed_radps,
             turn_segment=turn_segment,
         )
+        if pivot is not None:
+            self._ref = PivotReference(
+                point, axis, angle, est.position, est.rotation, self.t, pivot_s, self._ref
+            )
         self._last_touch_t = self.t
         self._held_since = None
         self._fallback_run = 0
         self._nudge = None
         self._nudges = 0
+
+    def _pivot(self) -> tuple[np.ndarray, np.ndarray, float, float] | None:
+        """The cuboid at level 4, a goal hinge (:attr:`pivot`) that swings it more than
+        :data:`_PIVOT_MIN_RAD` as it comes off the table: the turn that stands it up about
+        its bottom edge on the far side from the line, to where it hangs at rest from the
+        line. Returns (a point on that edge's line (3,) [m], the unit axis (3,), the angle
+        [rad], the duration [s]), or None (no such hinge, or not resting on the table)."""
+        if not self.pivot or self._hinge_plan is None or self.plan is not self._hinge_plan:
+            return None
+        est = self.estimator.estimate
+        half = self.ctrl.object_half_sizes
+        rotation = est.rotation
+        rest = float(np.abs(rotation[2]) @ half)  # centre height resting on the table [m]
+        if est.position[2] > rest + _PIVOT_REST_M:
+            return None
+        line = int(np.argmax(np.abs(self.plan.normals_local[0])))
+        offset = self.plan.points_local.mean(axis=0)
+        offset[line] = 0.0
+        up = rotation @ offset  # centre to the line, world [m]
+        axis = np.cross(up, np.array([0.0, 0.0, 1.0]))
+        norm = float(np.linalg.norm(axis))
+        angle = float(np.arctan2(norm, up[2]))
+        if angle < _PIVOT_MIN_RAD or norm < 1e-9:
+            return None
+        axis /= norm
+        # the box's corners in the plane across the axis: the lowest on the far side
+        signs = np.array([[i, j, k] for i in (-1, 1) for j in (-1, 1) for k in (-1, 1)])
+        corners = (signs * half) @ rotation.T  # from the centre, world [m]
+        toward = up - (up @ axis) * axis
+        toward[2] = 0.0
+        low = corners[:, 2] < corners[:, 2].min() + 1e-3
+        far = corners[low][int(np.argmin(corners[low] @ toward))]
+        point = est.position + far - (far @ axis) * axis
+        return point, axis, angle, max(0.5, 1.875 * angle / _PIVOT_RATE_RADPS)
 
     def _update_goal(self, _ctx=None) -> None:
         est = self.estimator.estimate
@@ -1120,9 +1188,13 @@ class TriFingerSystem:
             if self.cuboid_l4 and self.nudge:
                 self._update_nudge()
         f = list(self.plan.fingers)
-        # held: a fingertip sensor feels it and the camera sees it between the fingertips
-        # (fingertips that close on nothing touch each other)
-        seen = np.linalg.norm(self._camera_position - self.tips[f].mean(axis=0)) < _LOST_M
+        # held: a fingertip sensor feels it and the camera sees it where the fingertips hold
+        # it (fingertips that close on nothing touch each other): their centre less the
+        # grasp's offset from the object's centre. A hinge near an end of the cuboid hangs
+        # its centre ~29 mm below the tips' centre, and measured from that centre alone
+        # (within _LOST_M) L4 goal 51 was "dropped" four times while both tips held it
+        held_at = self.tips[f].mean(axis=0) - est.rotation @ self._tips_local.mean(axis=0)
+        seen = np.linalg.norm(self._camera_position - held_at) < _LOST_M
         if seen and np.any(self.touch[f] > self.gains.touch_threshold_N * 0.5):
             self._last_touch_t = self.t
         if self.t - self._last_touch_t > self.drop_time_s:

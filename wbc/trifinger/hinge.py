@@ -47,6 +47,7 @@ from .primitives import MinJerk, level_rotation, shortest_turn
 __all__ = [
     "HINGE_MAX_SWING_RAD",
     "HINGE_LAST_SWING_RAD",
+    "PIVOT_MAX_SWING_RAD",
     "HINGE_MAX_YAW_RAD",
     "HINGE_TILT_SIN",
     "NUDGE_RAD",
@@ -78,6 +79,9 @@ HINGE_MIN_SHARE = 0.3  #: the goal's up direction this far off the line [-]
 HINGE_TABLE_M = 0.004  #: the tip spheres clear the table by this [m]
 HINGE_MAX_SWING_RAD = float(np.radians(65.0))  #: at most this swing as it leaves the table
 HINGE_LAST_SWING_RAD = float(np.radians(80.0))  #: ... when no roll helps
+#: the swing allowed when the cuboid is first stood up about its far bottom edge, so that it
+#: comes off the table already hanging at rest (the state machine's pivot) [rad]
+PIVOT_MAX_SWING_RAD = float(np.radians(95.0))
 HINGE_MAX_YAW_RAD = float(np.radians(100.0))  #: the line turned at most this much [rad]
 NUDGE_RAD = 0.1  #: hung this far off the goal about its hinge: nudge it [rad]
 NUDGES = 2  #: at most this many nudges per grasp
@@ -219,9 +223,11 @@ def roll_options(
     position: np.ndarray,
     goal_rotation: np.ndarray,
     rolls: int = 1,
+    max_swing: float = HINGE_MAX_SWING_RAD,
 ) -> list[tuple[float, np.ndarray, np.ndarray]]:
     """Regrasps that set the cuboid (resting at ``rotation``, ``position`` [m]) down in a
-    face-up orientation from which there is a goal hinge (:func:`hinge_options`): rolled
+    face-up orientation from which there is a goal hinge (:func:`hinge_options`, a swing of
+    at most ``max_swing`` [rad]): rolled
     about its long axis onto the next long face (90 deg either way) or not, and turned about
     the vertical by at most 90 deg (15 deg steps). Hung from its end faces, the contacts are
     offset towards the face that comes up and :data:`ROLL_RISE` up (the tips clear the
@@ -251,14 +257,16 @@ def roll_options(
             if sign == 0.0 and yaw == 0.0:
                 continue  # no turn: not a regrasp
             end = pin.exp3(_Z * yaw) @ rolled
-            hinges = hinge_options(half, tip_radius, end, position, goal_rotation)
+            hinges = hinge_options(half, tip_radius, end, position, goal_rotation, max_swing)
             if hinges:
                 score = hinges[0][0] + 0.25 * abs(sign) * np.pi / 2 + 0.5 * abs(yaw)
                 options.append((score, offset, end))
     if not options and rolls > 1:
         for sign in (1.0, -1.0):
             rolled = level_rotation(pin.exp3(rotation[:, long] * sign * np.pi / 2) @ rotation)
-            then = roll_options(half, tip_radius, rolled, position, goal_rotation, rolls - 1)
+            then = roll_options(
+                half, tip_radius, rolled, position, goal_rotation, rolls - 1, max_swing
+            )
             if then:
                 k = int(np.argmax(np.abs(rolled[2])))
                 side = np.zeros(3)

@@ -23,6 +23,7 @@ from wbc.errors import InvalidInput
 __all__ = [
     "MinJerk",
     "PoseReference",
+    "PivotReference",
     "ObjectReference",
     "Primitive",
     "decompose_rotation",
@@ -145,6 +146,54 @@ class PoseReference:
         rotation = self.r0 @ pin.exp3(s * self.axis_angle)
         omega = self.r0 @ self.axis_angle * (ds / self.rotation_s)
         return ObjectReference(p, v, a, rotation, omega)
+
+
+class PivotReference:
+    """The object turned about a fixed axis (an edge resting on the table), then ``then``.
+
+    The object's centre goes along the arc about the line through ``point`` [m] along the
+    unit ``axis`` (world) by ``angle`` [rad] from ``position0`` [m], its orientation from
+    ``rotation0`` turned with it, min-jerk in the angle over ``duration`` [s] from ``t0``
+    [s]; from ``t0 + duration`` on it is the reference ``then`` (which should start where
+    the arc ends, at that time).
+
+    Raises:
+        InvalidInput: a zero axis, a non-finite angle or a duration not > 0.
+    """
+
+    def __init__(self, point, axis, angle, position0, rotation0, t0, duration, then):
+        axis = np.asarray(axis, dtype=float)
+        norm = float(np.linalg.norm(axis))
+        if not norm > 1e-9:
+            raise InvalidInput(f"axis must be a non-zero 3-vector, got {axis!r}")
+        if not np.isfinite(angle):
+            raise InvalidInput(f"angle must be finite [rad], got {angle!r}")
+        if not duration > 0.0:
+            raise InvalidInput(f"duration must be > 0 [s], got {duration!r}")
+        self.point = np.asarray(point, dtype=float)
+        self.axis = axis / norm
+        self.angle = float(angle)
+        self.arm = np.asarray(position0, dtype=float) - self.point
+        self.r0 = np.asarray(rotation0, dtype=float)
+        self.t0 = float(t0)
+        self.pivot_s = float(duration)
+        self.then = then
+        self.duration = self.pivot_s + then.duration
+
+    def done(self, t: float) -> bool:
+        return t >= self.t0 + self.duration
+
+    def __call__(self, t: float) -> ObjectReference:
+        if t >= self.t0 + self.pivot_s:
+            return self.then(t)
+        s, ds, dds = _min_jerk((t - self.t0) / self.pivot_s)
+        turn = pin.exp3(self.axis * (s * self.angle))
+        arm = turn @ self.arm
+        w = self.axis * (self.angle * ds / self.pivot_s)  # angular velocity [rad/s]
+        dw = self.axis * (self.angle * dds / self.pivot_s**2)
+        velocity = np.cross(w, arm)
+        acceleration = np.cross(dw, arm) + np.cross(w, velocity)
+        return ObjectReference(self.point + arm, velocity, acceleration, turn @ self.r0, w)
 
 
 @dataclass(frozen=True)
