@@ -163,3 +163,52 @@ def test_level4_cuboid_hung_far_below_its_tips_is_not_taken_for_dropped():
     assert seen["gap"] > 0.03, seen  # beyond the old check's reach
     assert seen["touch"] > 0.3, seen  # N: held all the while
     assert seen["z"] > 0.05, seen  # lifted
+
+
+def test_level4_cuboid_failed_hinge_is_not_planned_again():
+    """A goal hinge that failed in this episode is passed over the next time (L4 goal 51's
+    first hinge), the same grasp within 3 mm too; with avoid_failed off it is planned again."""
+    from dataclasses import replace
+
+    system, _, _ = _cuboid_system(4, 51)
+    first = system._cuboid_hinge()
+    assert first is not None and not system._failed(first)
+    system._failed_plans.append(replace(first, points_local=first.points_local + 0.002))
+    assert system._failed(first)
+    again = system._cuboid_hinge()
+    assert again is None or not (
+        again.fingers == first.fingers and np.allclose(again.points_local, first.points_local)
+    )
+    system.avoid_failed = False
+    same = system._cuboid_hinge()
+    assert same.fingers == first.fingers
+    np.testing.assert_allclose(same.points_local, first.points_local)
+
+
+def test_level4_cuboid_hinge_that_failed_in_the_episode_is_remembered():
+    """L4 goal 33 (held out) for 10.3 s: after a roll, its goal hinge puts a tip on the top
+    edge and the QP has no solution at once (9.8 s); that plan is remembered and the next
+    plan is another (before: the same hinge four times, failing each time)."""
+    from wbc.trifinger.benchmark import goal_set
+    from wbc.trifinger.episode import EpisodeConfig, run_episode
+
+    task = goal_set(4, 34, half_sizes_m=CUBOID_HALF_M)[33]
+    plans = []
+
+    def record(t, plant, system):
+        if system.state == "align" and (not plans or plans[-1][1] is not system.plan):
+            plans.append((t, system.plan, system))
+
+    config = EpisodeConfig(object="cuboid", seconds=10.3, stop_when_held=False, record=False)
+    result = run_episode(task, config, on_tick=record)
+    failures = [h for h in result.history if h.reason.startswith("fail")]
+    assert len(failures) == 1 and failures[0].src == "goal", result.history
+    system = plans[-1][2]
+    (failed,) = system._failed_plans
+    before = [p for t, p, _ in plans if t < failures[0].t]
+    after = [p for t, p, _ in plans if t > failures[0].t]
+    assert before[-1] is failed and after
+    assert not (
+        after[0].fingers == failed.fingers
+        and np.allclose(after[0].points_local, failed.points_local, atol=0.003)
+    )

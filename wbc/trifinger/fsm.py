@@ -44,7 +44,10 @@ The cuboid at level 4 (everything gated on ``cuboid_l4``; the geometry in
 orientation and carry it to the goal; if no hinge is reachable where it lies, a regrasp first
 rolls it onto another long face and / or turns it about the vertical (put down 2 mm above the
 table); if no roll helps, a hinge with up to 80 deg of swing; else it is carried to the goal at
-the best yaw. A hinge or roll whose fingertips would roll more than 10 mm past a face's edge
+the best yaw. With the ``pivot`` (the default) a hinge may swing it up to 95 deg: one that
+swings it more than 40 deg is first stood up about its bottom edge on the far side from the
+line (that edge stays on the table, :class:`~wbc.trifinger.primitives.PivotReference`) until
+it hangs at rest from the line, and lifted from there. A hinge or roll whose fingertips would roll more than 10 mm past a face's edge
 as the line through them turns in the hand (the tips' frames from the fingers' IK at both
 ends, :func:`~wbc.trifinger.hinge.rolling_shifts`) is passed over, and a roll whose goal
 hinges all would is taken last; if every one would, the first after all. Held at the goal
@@ -151,6 +154,7 @@ _ROLL_CARRY_MIN_M = 0.08  # cuboid L4: a goal this far off: roll it over there [
 _PIVOT_MIN_RAD = float(np.radians(40.0))  # cuboid L4: a hinge swinging it more: pivot [rad]
 _PIVOT_REST_M = 0.003  # cuboid L4: ... if its centre is this close to resting height [m]
 _PIVOT_RATE_RADPS = 1.0  # cuboid L4: the pivot's mean rate [rad/s]
+_SAME_PLAN_M = 0.003  # cuboid L4: contacts this close (object frame): the same grasp [m]
 _FALLBACK_TICKS = 10  # cuboid: this many fallback ticks in a row while held: back to Reset
 _VIA_DONE_M = 0.02  # cuboid: the object this close to the last intermediate: no second carry [m]
 #: cuboid, levels 1-3: if no intermediate point works with the cuboid turned as it is, these
@@ -291,6 +295,10 @@ class TriFingerSystem:
         #: the cuboid at level 4, a goal hinge that swings it far as it leaves the table: turn
         #: it up about its far bottom edge first (:meth:`_pivot`)
         self.pivot = True
+        #: the cuboid at level 4: a hinge or roll grasp that failed (dropped, no QP solution,
+        #: an Into that timed out) is not planned again in this episode (:meth:`_failed`)
+        self.avoid_failed = True
+        self._failed_plans: list[GraspPlan] = []
         self.tip_velocities = np.zeros((3, 3))
         self.touch = np.zeros(3)
         self.t = 0.0
@@ -515,11 +523,26 @@ class TriFingerSystem:
                     reach=reach,
                     reach_at_goal=reach_at_goal,
                 )
-                if plan.unreachable == 0 and not self._rolls_off(
-                    plan, axis, self.goal.position, self.goal_rotation
+                if (
+                    plan.unreachable == 0
+                    and not self._failed(plan)
+                    and not self._rolls_off(plan, axis, self.goal.position, self.goal_rotation)
                 ):
                     return self._compensated(plan, axis) if self.roll_compensation else plan
         return None
+
+    def _failed(self, plan: GraspPlan) -> bool:
+        """With :attr:`avoid_failed`: ``plan`` has the fingers of a hinge or roll grasp that
+        failed in this episode and its contacts within _SAME_PLAN_M of that one's (object
+        frame). L4 goal 33 (held out): the same goal hinge four times, its tip on the top
+        edge each time and the QP without a solution at once."""
+        if not self.avoid_failed:
+            return False
+        for old in self._failed_plans:
+            if old.fingers == plan.fingers and old.points_local.shape == plan.points_local.shape:
+                if np.max(np.abs(old.points_local - plan.points_local)) < _SAME_PLAN_M:
+                    return True
+        return False
 
     def _compensated(self, plan: GraspPlan, axis: int) -> GraspPlan:
         """Cuboid L4, a goal hinge: ``plan`` with its contacts moved against the rolling
@@ -641,7 +664,7 @@ class TriFingerSystem:
                 reach=reach,
                 reach_at_goal=self._reach_fn(at, end) if moving else None,
             )
-            if plan.unreachable or self._rolls_off(plan, long, at, end):
+            if plan.unreachable or self._failed(plan) or self._rolls_off(plan, long, at, end):
                 continue
             rest = np.r_[at[:2], float(np.abs(end[2]) @ half)]
             if not self.rolling_check or self._hinges_roll_off(rest, end):
@@ -879,6 +902,10 @@ class TriFingerSystem:
     def _enter_reset(self, _ctx=None) -> None:
         if self._in_into:
             self._into_failures += 1
+        last = self.fsm.history[-1]
+        failed = last.src in ("into", "goal") and last.reason.startswith(("fail", "timeout"))
+        if self.cuboid_l4 and failed and self.plan is not None and self.plan is self._hinge_plan:
+            self._failed_plans.append(self.plan)
         self._in_into = False
         held = list(self.ctrl.fingers)
         if held:

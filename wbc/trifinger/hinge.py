@@ -9,7 +9,8 @@ below it. The level-4 cuboid uses that swing to set its orientation:
   line through them, the cuboid rests in the goal orientation. The faces must be vertical
   where it lies, the line within asin(:data:`HINGE_TILT_SIN`) of level at the goal and turned
   about the vertical by at most :data:`HINGE_MAX_YAW_RAD` on the way, the swing as it comes off
-  the table at most :data:`HINGE_MAX_SWING_RAD`, the fingertips clear of the table. The QP
+  the table at most :data:`HINGE_MAX_SWING_RAD` (:data:`PIVOT_MAX_SWING_RAD` when the state
+  machine first stands it up about an edge), the fingertips clear of the table. The QP
   commands no moment about the line
   (:attr:`~wbc.trifinger.controller.TriFingerController.hinge_free`).
 * **Roll first** (:func:`roll_options`) when no hinge fits where it lies: hung from its end

@@ -3,6 +3,8 @@
 * :class:`MinJerk`: a minimum-jerk segment between two points (fingertips or the object).
 * :class:`PoseReference`: the object's reference pose over time (min-jerk in position and along
   the rotation's axis-angle), with velocity and acceleration.
+* :class:`PivotReference`: the object turned about a fixed line (an edge on the table), then
+  another reference.
 * :func:`decompose_rotation`: a large rotation as a sequence of primitive rotations of at most
   90° about one axis each: flips about horizontal cube axes to bring the right face up, yaw
   steps about the vertical, and a final small tilt to the goal.
