@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from wbc.bench import environment
 from wbc.trifinger.benchmark import LEVELS, PUBLISHED_COST, TARGET_COST, goal_set
 from wbc.trifinger.controller import GraspMode
 from wbc.trifinger.episode import EpisodeConfig, make_scene, run_episode
@@ -189,7 +190,13 @@ def main(argv: list[str] | None = None) -> int:
                     f"{e['rotation_error_deg']:>10.1f}  {e['success']}"
                 )
     if args.json is not None:
-        out = {"object": args.object, "grasp": args.grasp, "camera": config.camera, "levels": table}
+        out = {
+            "object": args.object,
+            "grasp": args.grasp,
+            "camera": config.camera,
+            "environment": environment(),
+            "levels": table,
+        }
         args.json.write_text(json.dumps(out, indent=2))
         print(f"json: {args.json}")
     return 0

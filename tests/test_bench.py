@@ -124,3 +124,16 @@ def test_bad_input_names_the_choices():
         bench.run_case("panda", ticks=0)
     with pytest.raises(InvalidInput, match="warmup must be an integer >= 0, got -1"):
         bench.run_case("panda", ticks=5, warmup=-1)
+
+
+def test_environment_records_the_versions_that_set_the_numbers():
+    """The benchmark JSONs say what they ran on: the installed MuJoCo, Pinocchio, solvers."""
+    import mujoco
+    import pinocchio
+
+    env = bench.environment()
+    assert env["mujoco"] == mujoco.__version__
+    assert env["pin"] == pinocchio.__version__
+    for key in ("wbc", "commit", "python", "numpy", "proxsuite", "daqp", "qpsolvers", "date"):
+        assert isinstance(env[key], str) and env[key], key
+    assert env["daqp"] != "unknown"  # a dependency: always installed

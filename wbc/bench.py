@@ -60,6 +60,7 @@ __all__ = [
     "run",
     "format_table",
     "compare",
+    "environment",
     "main",
 ]
 
@@ -508,25 +509,39 @@ def run(
     return {"meta": _meta(ticks, warmup), "cases": results}
 
 
-def _meta(ticks: int, warmup: int) -> dict:
-    import proxsuite
+#: the installed distributions whose versions a benchmark's numbers depend on
+_PACKAGES = ("numpy", "pin", "proxsuite", "daqp", "qpsolvers", "mujoco")
+
+
+def environment() -> dict:
+    """What a benchmark ran on: wbc's version and commit, Python, the versions of the
+    packages that set the numbers (:data:`_PACKAGES`; "unknown" if not installed), the
+    machine and the date. The level-4 cuboid's mean on 20 goals moved from 0.0585 to 0.0701
+    with the same commit between two sessions whose installs differed (MuJoCo 4.1 in the
+    second; the first recorded no versions)."""
+    from importlib import metadata
 
     from . import __version__
 
+    versions = {}
+    for name in _PACKAGES:
+        try:
+            versions[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            versions[name] = "unknown"
     return {
         "wbc": __version__,
+        "commit": _git_commit(),
         "python": platform.python_version(),
-        "numpy": np.__version__,
-        "pinocchio": pin.__version__,
-        "proxsuite": getattr(proxsuite, "__version__", "unknown"),
+        **versions,
         "machine": platform.machine(),
         "processor": platform.processor() or platform.machine(),
         "date": time.strftime("%Y-%m-%dT%H:%M:%S"),
-        "commit": _git_commit(),
-        "ticks": ticks,
-        "warmup": warmup,
-        "dt_s": DT_S,
     }
+
+
+def _meta(ticks: int, warmup: int) -> dict:
+    return {**environment(), "ticks": ticks, "warmup": warmup, "dt_s": DT_S}
 
 
 def _git_commit() -> str:
