@@ -517,8 +517,8 @@ def environment() -> dict:
     """What a benchmark ran on: wbc's version and commit, Python, the versions of the
     packages that set the numbers (:data:`_PACKAGES`; "unknown" if not installed), the
     machine and the date. The level-4 cuboid's mean on 20 goals moved from 0.0585 to 0.0701
-    with the same commit between two sessions whose installs differed (MuJoCo 4.1 in the
-    second; the first recorded no versions)."""
+    with the same code between two sessions on fresh installs (MuJoCo 4.1 in the second; the
+    first recorded no versions, so which package moved it is not known)."""
     from importlib import metadata
 
     from . import __version__
