@@ -474,14 +474,15 @@ def test_level4_cuboid_episode():
 
 
 def test_level4_cuboid_passes_over_a_roll_that_rolls_a_contact_off():
-    """L4 goal 13: the first roll regrasp turns the line through its end-face contacts in
+    """L4 goal 22: the first roll regrasp turns the line through its end-face contacts in
     the hand far enough that a contact would roll more than ROLL_PAST_EDGE_M past its face's
-    edge (it did, and the cuboid dropped, 0.267); the system takes the next roll, whose
-    contacts stay on (0.042 in the run that added the check); with rolling_check off it
-    takes the first."""
+    edge; the system takes the next roll, whose contacts stay on; with rolling_check off it
+    takes the first. (The check was added for goal 13, which dropped on such a roll, 0.267,
+    and gave 0.042 with the check; on the install of 2026-12-18 (Pinocchio 4.1) the IK no longer
+    predicts goal 13's first roll to roll off, and goal 22 is the case.)"""
     from wbc.trifinger.hinge import ROLL_HEIGHT_M
 
-    system, task, _ = _cuboid_system(4, 13)
+    system, task, _ = _cuboid_system(4, 22)
     at = np.r_[task.start.position[:2], ROLL_HEIGHT_M]
     system.rolling_check = False
     system._make_primitives()
