@@ -47,10 +47,11 @@ table); if no roll helps, a hinge with up to 80 deg of swing; else it is carried
 the best yaw. With the ``pivot`` (the default) a hinge may swing it up to 95 deg: one that
 swings it more than 40 deg is first stood up about its bottom edge on the far side from the
 line (that edge stays on the table, :class:`~wbc.trifinger.primitives.PivotReference`) until
-it hangs at rest from the line, and lifted from there. A hinge or roll whose fingertips would roll more than 10 mm past a face's edge
-as the line through them turns in the hand (the tips' frames from the fingers' IK at both
-ends, :func:`~wbc.trifinger.hinge.rolling_shifts`) is passed over, and a roll whose goal
-hinges all would is taken last; if every one would, the first after all. Held at the goal
+it hangs at rest from the line, and lifted from there. A hinge or roll whose fingertips would
+roll more than 10 mm past a face's edge as the line through them turns in the hand (the tips'
+frames from the fingers' IK at both ends, :func:`~wbc.trifinger.hinge.rolling_shifts`) is
+passed over, and a roll whose goal hinges all would is taken last; if every one would, the
+first after all; a hinge or roll grasp that failed is not planned again. Held at the goal
 more than 0.1 rad off about the hinge line, the resting finger nudges it.
 
 Timeouts of every state, a dropped object (the fingertip sensors lose the object for
@@ -498,9 +499,10 @@ class TriFingerSystem:
 
     def _cuboid_hinge(self, max_swing: float | None = None) -> GraspPlan | None:
         """The cuboid at level 4: the first of :meth:`_hinge_options` (swing at most
-        ``max_swing`` [rad], default :meth:`_max_swing`) where it lies that both fingers reach, here and at the goal
-        pose, their lower links clear of the cuboid there (see :attr:`goal_link_check`).
-        None if there is none."""
+        ``max_swing`` [rad], default :meth:`_max_swing`) where it lies that both fingers
+        reach, here and at the goal pose, their lower links clear of the cuboid there (see
+        :attr:`goal_link_check`), and that has not failed (:meth:`_failed`). None if there
+        is none."""
         est = self.estimator.estimate
         reach = self._reach_now
         checks = [None]
