@@ -294,10 +294,18 @@ class TriFingerSystem:
         #: 0.0678 with the nudge off too; at 2d3678d (0.0590), regulated to its 1 s mean: 0.0727
         self.swing_damping = False
         #: the cuboid at level 4, a goal hinge that swings it far as it leaves the table: turn
-        #: it up about its far bottom edge first (:meth:`_pivot`)
+        #: it up about its far bottom edge first (:meth:`_pivot`), and allow hinges with a
+        #: swing up to PIVOT_MAX_SWING_RAD. Lifted at once, L4 goal 51's 77-deg hinge swung
+        #: it +-40 deg and its contacts slid 25 mm along the faces (a QP failure at 3.7 s);
+        #: stood up first, it was held to the end. On 60 goals (0-19 / 20-39 / 40-59, the
+        #: pivot developed on 40-59), with avoid_failed and the offset drop check: mean
+        #: 0.0781 / 0.1750 / 0.2268 without it, 0.0660 / 0.1943 / 0.1428 with it (0.0987 /
+        #: 0.1783 / 0.1861 with the pivot but the old 65 / 80 deg limits)
         self.pivot = True
         #: the cuboid at level 4: a hinge or roll grasp that failed (dropped, no QP solution,
-        #: an Into that timed out) is not planned again in this episode (:meth:`_failed`)
+        #: an Into that timed out) is not planned again in this episode (:meth:`_failed`).
+        #: On the 60 goals with the pivot: 0.0853 / 0.2007 / 0.1392 without it, 0.0660 /
+        #: 0.1943 / 0.1428 with it
         self.avoid_failed = True
         self._failed_plans: list[GraspPlan] = []
         self.tip_velocities = np.zeros((3, 3))
