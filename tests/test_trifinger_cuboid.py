@@ -478,7 +478,7 @@ def test_level4_cuboid_passes_over_a_roll_that_rolls_a_contact_off():
     the hand far enough that a contact would roll more than ROLL_PAST_EDGE_M past its face's
     edge; the system takes the next roll, whose contacts stay on; with rolling_check off it
     takes the first. (The check was added for goal 13, which dropped on such a roll, 0.267,
-    and gave 0.042 with the check; on the install of 2026-12-18 (Pinocchio 4.1) the IK no longer
+    and gave 0.042 with the check; on the install of 2026-12-18 the same code no longer
     predicts goal 13's first roll to roll off, and goal 22 is the case.)"""
     from wbc.trifinger.hinge import ROLL_HEIGHT_M
 
