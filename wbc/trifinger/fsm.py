@@ -155,6 +155,8 @@ _ROLL_CARRY_MIN_M = 0.08  # cuboid L4: a goal this far off: roll it over there [
 _PIVOT_MIN_RAD = float(np.radians(40.0))  # cuboid L4: a hinge swinging it more: pivot [rad]
 _PIVOT_REST_M = 0.003  # cuboid L4: ... if its centre is this close to resting height [m]
 _PIVOT_RATE_RADPS = 1.0  # cuboid L4: the pivot's mean rate [rad/s]
+#: the signs of a box's eight corners in its frame
+_CORNER_SIGNS = np.array([[i, j, k] for i in (-1, 1) for j in (-1, 1) for k in (-1, 1)])
 _SAME_PLAN_M = 0.003  # cuboid L4: contacts this close (object frame): the same grasp [m]
 _FALLBACK_TICKS = 10  # cuboid: this many fallback ticks in a row while held: back to Reset
 _VIA_DONE_M = 0.02  # cuboid: the object this close to the last intermediate: no second carry [m]
@@ -1107,7 +1109,6 @@ class TriFingerSystem:
             # down a little (the table keeps it from swinging about the hinge)
             waypoints = [est.position, np.r_[position[:2], est.position[2] - _SLIDE_PRESS_M]]
             rotation = est.rotation
-            start_r = est.rotation
         elif self._central_turn() and turn > _CENTRAL_TURN_MIN_RAD:
             # up where it is, over to the turn point, turn there (the fingers have the most
             # torque to spare near the arena centre), then on to the goal
@@ -1189,8 +1190,7 @@ class TriFingerSystem:
             return None
         axis /= norm
         # the box's corners in the plane across the axis: the lowest on the far side
-        signs = np.array([[i, j, k] for i in (-1, 1) for j in (-1, 1) for k in (-1, 1)])
-        corners = (signs * half) @ rotation.T  # from the centre, world [m]
+        corners = (_CORNER_SIGNS * half) @ rotation.T  # from the centre, world [m]
         toward = up - (up @ axis) * axis
         toward[2] = 0.0
         low = corners[:, 2] < corners[:, 2].min() + 1e-3
