@@ -132,6 +132,7 @@ def main(argv: list[str] | None = None) -> int:
             args.episodes = 20
         if "--episode-seconds" not in given:
             args.episode_seconds = 15.0  # the benchmark's budget
+    ran_on = environment()  # at the start: the commit of the code that runs
     scene = make_scene(args.object)
     half = 0.5 * np.array(scene.params[f"{args.object}_size_m"])
     table = {}
@@ -194,7 +195,7 @@ def main(argv: list[str] | None = None) -> int:
             "object": args.object,
             "grasp": args.grasp,
             "camera": config.camera,
-            "environment": environment(),
+            "environment": ran_on,
             "levels": table,
         }
         args.json.write_text(json.dumps(out, indent=2))
