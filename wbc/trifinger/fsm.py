@@ -109,6 +109,7 @@ from .primitives import (
     decompose_rotation,
     face_up_rotations,
     level_rotation,
+    pivoted,
     regrasp_rotation,
     rotation_angles,
 )
@@ -1130,8 +1131,7 @@ class TriFingerSystem:
                 # which stays on the table, until it hangs at rest from the line; lifted
                 # from there (lifted at once it swings up to 80 deg and slides in the grip)
                 point, axis, angle, pivot_s = pivot
-                start_p = point + pin.exp3(axis * angle) @ (est.position - point)
-                start_r = pin.exp3(axis * angle) @ est.rotation
+                start_p, start_r = pivoted(point, axis, angle, est.position, est.rotation)
                 start_t = self.t + pivot_s
             else:
                 start_p, start_r, start_t = est.position, est.rotation, self.t

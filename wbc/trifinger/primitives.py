@@ -26,6 +26,7 @@ __all__ = [
     "MinJerk",
     "PoseReference",
     "PivotReference",
+    "pivoted",
     "ObjectReference",
     "Primitive",
     "decompose_rotation",
@@ -150,6 +151,15 @@ class PoseReference:
         return ObjectReference(p, v, a, rotation, omega)
 
 
+def pivoted(point, axis, angle, position, rotation) -> tuple[np.ndarray, np.ndarray]:
+    """The pose (position (3,) [m], rotation (3, 3)) of an object at ``position``,
+    ``rotation`` turned by ``angle`` [rad] about the line through ``point`` [m] along the
+    unit ``axis`` (world)."""
+    turn = pin.exp3(np.asarray(axis, dtype=float) * float(angle))
+    point = np.asarray(point, dtype=float)
+    return point + turn @ (np.asarray(position, dtype=float) - point), turn @ rotation
+
+
 class PivotReference:
     """The object turned about a fixed axis (an edge resting on the table), then ``then``.
 
@@ -189,13 +199,15 @@ class PivotReference:
         if t >= self.t0 + self.pivot_s:
             return self.then(t)
         s, ds, dds = _min_jerk((t - self.t0) / self.pivot_s)
-        turn = pin.exp3(self.axis * (s * self.angle))
-        arm = turn @ self.arm
+        position, rotation = pivoted(
+            self.point, self.axis, s * self.angle, self.point + self.arm, self.r0
+        )
+        arm = position - self.point
         w = self.axis * (self.angle * ds / self.pivot_s)  # angular velocity [rad/s]
         dw = self.axis * (self.angle * dds / self.pivot_s**2)
         velocity = np.cross(w, arm)
         acceleration = np.cross(dw, arm) + np.cross(w, velocity)
-        return ObjectReference(self.point + arm, velocity, acceleration, turn @ self.r0, w)
+        return ObjectReference(position, velocity, acceleration, rotation, w)
 
 
 @dataclass(frozen=True)
