@@ -39,7 +39,7 @@ from wbc.control import PD
 from wbc.controller import WholeBodyController
 from wbc.errors import InvalidInput
 from wbc.grasp import grasp_matrix
-from wbc.pid import PID, ClippedIntegral
+from wbc.pid import PID, ClippedIntegral, as_limit
 from wbc.result import SolveResult
 from wbc.tasks import ContactForceTask, FrameTask, ObjectWrenchTask, SqueezeForceTask
 from wbc.tasks.base import Task
@@ -90,6 +90,11 @@ class Gains:
     rotation_kd: float = 40.0  #: [1/s]
     rotation_ki: float = 0.0  #: orientation error integral [1/s³] (level 4: see level4())
     rotation_integral_limit_rads: float = 0.05  #: bound of its integral [rad·s]
+    #: the cuboid at level 4 once a third finger joins its two-finger grasp at the goal
+    #: (:meth:`TriFingerController.add_finger`): the orientation integral, as the cube's at
+    #: level 4 (L4 goal 9 held by three fingers stayed 13 deg off with the PD alone)
+    joined_rotation_ki: float = 1000.0  #: [1/s³]
+    joined_rotation_integral_limit_rads: float = 0.2  #: [rad·s]
     min_normal_force_N: float = 0.3
     max_normal_force_N: float = 6.0
     squeeze_force_N: float = 1.5
@@ -367,6 +372,9 @@ class TriFingerController:
         )
         self.sp_integral = ClippedIntegral(3, g.sp_integral_limit_ms)
         self.rotation_integral = ClippedIntegral(3, g.rotation_integral_limit_rads)
+        #: the orientation integral gain now [1/s³]: ``gains.rotation_ki``, or the joined
+        #: value once :meth:`add_finger` added a finger (until the next :meth:`grasp`)
+        self.rotation_ki = g.rotation_ki
         #: two fingers: drop the orientation command about the line through the contacts,
         #: which two point contacts cannot realise (the FSM sets it for the cuboid; default off)
         self.hinge_free = False
@@ -404,8 +412,11 @@ class TriFingerController:
         self.fingers = ()
         self._set_tip_gains(self.gains.tip_kp, self.gains.tip_kd)
 
-    def grasp(self, fingers: tuple[int, ...], normals_world: np.ndarray) -> None:
-        """Activate the contacts of ``fingers`` with outward face normals (n, 3) (world)."""
+    def grasp(
+        self, fingers: tuple[int, ...], normals_world: np.ndarray, *, keep_integrals: bool = False
+    ) -> None:
+        """Activate the contacts of ``fingers`` with outward face normals (n, 3) (world).
+        The error integrals of the object command start from zero unless ``keep_integrals``."""
         self.release()
         g = self.gains
         for i, n in zip(fingers, normals_world, strict=True):
@@ -427,13 +438,40 @@ class TriFingerController:
             ]
         for task in self._force_tasks:
             self.wbc.add_task(task, level=1)
-        self.object_pid.reset()
-        self.sp_integral.reset()
-        self.rotation_integral.reset()
+        if not keep_integrals:
+            self.object_pid.reset()
+            self.sp_integral.reset()
+            self.rotation_integral = ClippedIntegral(3, g.rotation_integral_limit_rads)
+            self.rotation_ki = g.rotation_ki
         if self.mode is GraspMode.QP:
             self._set_tip_gains(g.hold_kp, g.hold_kd)
         else:
             self._set_tip_gains(g.sp_kp, g.sp_kd)
+
+    def add_finger(self, finger: int, normal_world: np.ndarray) -> None:
+        """Add ``finger``'s contact (outward face normal (3,), world) to the grasp now on,
+        keeping the others' normals, the error integrals and the coupling; the orientation
+        integral takes ``gains.joined_rotation_ki`` and its bound (until the next grasp).
+
+        Raises:
+            InvalidInput: no grasp is on, or ``finger`` is not 0, 1 or 2, or already in it.
+        """
+        if not self.fingers:
+            raise InvalidInput("add_finger needs a grasp to add to (call grasp() first)")
+        if finger not in (0, 1, 2) or finger in self.fingers:
+            raise InvalidInput(
+                f"finger must be one of 0, 1, 2 not in the grasp {self.fingers}, got {finger!r}"
+            )
+        normals = [self.contacts[i].normal for i in self.fingers] + [normal_world]
+        coupled = self.coupling_task is not None
+        self.grasp(self.fingers + (finger,), np.array(normals), keep_integrals=True)
+        if coupled:
+            self.couple()
+        g = self.gains
+        self.rotation_ki = g.joined_rotation_ki
+        self.rotation_integral.limit = as_limit(
+            g.joined_rotation_integral_limit_rads, 3, "joined_rotation_integral_limit_rads"
+        )
 
     def couple(self) -> None:
         """The object is held (QP mode): add the :class:`GraspCouplingTask`; the fingertip
@@ -507,8 +545,8 @@ class TriFingerController:
             e_r = e_r - (e_r @ free_axis) * free_axis
             e_w = e_w - (e_w @ free_axis) * free_axis
         alpha = g.rotation_kp * e_r + g.rotation_kd * e_w
-        if g.rotation_ki > 0.0:
-            alpha += g.rotation_ki * self.rotation_integral.update(t, e_r)
+        if self.rotation_ki > 0.0:
+            alpha += self.rotation_ki * self.rotation_integral.update(t, e_r)
         wrench = np.empty(6)
         wrench[:3] = self.object_mass * acc
         wrench[2] += self.object_mass * GRAVITY_MPS2

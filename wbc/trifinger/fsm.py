@@ -159,6 +159,10 @@ _PIVOT_RATE_RADPS = 1.0  # cuboid L4: the pivot's mean rate [rad/s]
 #: the signs of a box's eight corners in its frame
 _CORNER_SIGNS = np.array([[i, j, k] for i in (-1, 1) for j in (-1, 1) for k in (-1, 1)])
 _SAME_PLAN_M = 0.003  # cuboid L4: contacts this close (object frame): the same grasp [m]
+# cuboid L4: a nudging fingertip pressing into its face joins the grasp once its sensor
+# feels this share of the touch threshold (a free tip's position task pushes weakly: 20 mm
+# into the face, L4 goal 9's tip felt 0.04 N)
+_JOIN_TOUCH_SHARE = 0.2
 _FALLBACK_TICKS = 10  # cuboid: this many fallback ticks in a row while held: back to Reset
 _VIA_DONE_M = 0.02  # cuboid: the object this close to the last intermediate: no second carry [m]
 #: cuboid, levels 1-3: if no intermediate point works with the cuboid turned as it is, these
@@ -311,6 +315,13 @@ class TriFingerSystem:
         #: 0.1943 / 0.1428 with it
         self.avoid_failed = True
         self._failed_plans: list[GraspPlan] = []
+        #: the cuboid at level 4: a nudging fingertip that touches its face joins the grasp
+        #: QP (:meth:`_hold_with`): the three contacts control the orientation about the
+        #: hinge line too (the nudge alone pushes it as a position-controlled stop)
+        self.three_finger_hold = True
+        self._holding: tuple[int, ...] = ()
+        self._tips_local = np.zeros((0, 3))
+        self._normals_local = np.zeros((0, 3))
         self.tip_velocities = np.zeros((3, 3))
         self.touch = np.zeros(3)
         self.t = 0.0
@@ -921,8 +932,10 @@ class TriFingerSystem:
             self._failed_plans.append(self.plan)
         self._in_into = False
         held = list(self.ctrl.fingers)
+        normals_local = None if self.plan is None else self.plan.normals_local
         if held:
             self.ctrl.release()
+            normals_local = self._normals_local  # the grasp's (a third finger's too)
         elif self.level == 4 and self.plan is not None and self._near_object():
             held = list(self.plan.fingers)  # a failed Into: off the faces first, too
         self.estimator.set_grasp((), self.tips, self.t)
@@ -931,8 +944,7 @@ class TriFingerSystem:
             # first away from the faces (moving up along them would drag the object)
             est = self.estimator.estimate
             away = self.tips.copy()
-            normals = self.plan.normals_world(est.rotation)
-            away[held] += _RETREAT_M * normals[: len(held)]
+            away[held] += _RETREAT_M * (normals_local @ est.rotation.T)[: len(held)]
             self._traj = MinJerk(self.tips, away, self.t, 0.15)
             self._home_pending = True
             return
@@ -1094,6 +1106,7 @@ class TriFingerSystem:
         # the tips' places on the object: where they are now
         self._tips_local = (self.tips[f] - est.position) @ est.rotation
         self._normals_local = self.plan.normals_local
+        self._holding = self.plan.fingers  # the plan's, and a third finger that joins them
         prim = self._current_primitive()
         position = prim.position.copy()
         nan = np.isnan(position)
@@ -1214,17 +1227,17 @@ class TriFingerSystem:
         # ... from the swing's rate about the line, which the fingertips do not see: the
         # camera's (the ideal camera at level 4, a sample every tick)
         self.estimator.swing_rate = self.ctrl.swing_damping
+        f = list(self._holding)
         tips = est.position + self._tips_local @ est.rotation.T
         normals = self._normals_local @ est.rotation.T
         self.ctrl.set_grasp_references(
-            self.t, est, reference, tips, normals, line_points=self.tips[list(self.plan.fingers)]
+            self.t, est, reference, tips, normals, line_points=self.tips[f]
         )
-        if self.plan.resting:
-            r = list(self.plan.resting)
+        r = [k for k in self.plan.resting if k not in self._holding]
+        if r:
             self.ctrl.set_free_targets(self.home_tips, fingers=r)
             if self.cuboid_l4 and self.nudge:
                 self._update_nudge()
-        f = list(self.plan.fingers)
         # held: a fingertip sensor feels it and the camera sees it where the fingertips hold
         # it (fingertips that close on nothing touch each other): their centre less the
         # grasp's offset from the object's centre. A hinge near an end of the cuboid hangs
@@ -1316,10 +1329,19 @@ class TriFingerSystem:
                 self.gains.tip_speed_mps,
                 self._goal_error(),
                 _ABOVE_M,
+                press_m=_PRESS_M if self.three_finger_hold else None,
+                press_speed_mps=_PRESS_SPEED_MPS,
             )
             self.ctrl.tip_tasks[k].controller = PD(self.gains.tip_kp, self.gains.tip_kd, dim=3)
             self.events.append(f"{self.t:.3f} s: nudge {np.degrees(err):.0f} deg")
         nudge = self._nudge
+        if (
+            self.three_finger_hold
+            and nudge.pressing
+            and self.touch[k] > _JOIN_TOUCH_SHARE * self.gains.touch_threshold_N
+        ):
+            self._hold_with(k, nudge.normal_local)
+            return
         was_retracting = nudge.retracting
         target = nudge.update(self.t, self.tips[k], est.rotation, self._goal_error())
         if nudge.retracting and not was_retracting:
@@ -1334,6 +1356,22 @@ class TriFingerSystem:
         targets, vel, acc = self.home_tips.copy(), np.zeros((3, 3)), np.zeros((3, 3))
         targets[k], vel[k], acc[k] = p, v, a
         self.ctrl.set_free_targets(targets, vel, acc, fingers=[k])
+
+    def _hold_with(self, k: int, normal_local: np.ndarray) -> None:
+        """Cuboid L4, a nudging fingertip ``k`` has touched its face (outward normal
+        ``normal_local``, object frame): its contact joins the grasp QP (friction cone,
+        minimum normal force, the object wrench through the grasp matrix of three contacts),
+        so the orientation is controlled about the hinge line too, to the end."""
+        est = self.estimator.estimate
+        self._holding = self._holding + (k,)
+        self._nudge = None
+        self._tips_local = np.vstack(
+            [self._tips_local, (self.tips[k] - est.position) @ est.rotation]
+        )
+        self._normals_local = np.vstack([self._normals_local, normal_local])
+        self.estimator.set_grasp(self._holding, self.tips, self.t)
+        self.ctrl.add_finger(k, est.rotation @ normal_local)
+        self.events.append(f"{self.t:.3f} s: finger {k} joins the grasp")
 
     def _primitive_done(self, _ctx=None) -> bool:
         # a placed primitive (flip or yaw step) ends as soon as the object is within

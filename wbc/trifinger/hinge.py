@@ -341,9 +341,11 @@ class Nudge:
         retracting: the nudge was given up; the tip backs off the face.
     """
 
-    def __init__(self, legs, normal_local: np.ndarray, error_rad: float):
+    def __init__(self, legs, normal_local: np.ndarray, error_rad: float, *, give_up: bool = True):
         self.legs = [(np.asarray(p, dtype=float), float(s)) for p, s in legs]
         self.normal_local = np.asarray(normal_local, dtype=float)
+        #: back off when the error grows by NUDGE_WORSE_RAD past its best (False: never)
+        self.give_up = bool(give_up)
         self.best_rad = float(error_rad)
         self.retracting = False
         self._leg = -1
@@ -361,23 +363,34 @@ class Nudge:
         speed_mps: float,
         error_rad: float,
         above_m: float,
+        press_m: float | None = None,
+        press_speed_mps: float = 0.02,
     ) -> Nudge:
         """The legs of a nudge at the face point ``tip_local`` (normal ``normal_local``,
         object frame; :func:`nudge_candidates`) of the cuboid at ``position`` [m],
         ``rotation``, half sizes ``half`` [m]: above the pre-push point (``above_m`` [m] over
         the object's top), down to it (:data:`NUDGE_CLEARANCE_M` off the face) at
         ``speed_mps``, onto the face at 0.05 m/s, then along the arc that turns the face point
-        (:data:`NUDGE_PRESS_M` inside it) about the hinge line by its error at 0.02 m/s.
-        ``hinge``: :func:`hinge_error`; ``error_rad``: the orientation error to the goal now."""
+        (:data:`NUDGE_PRESS_M` inside it) about the hinge line by its error at 0.02 m/s; or,
+        with ``press_m`` [m], that last leg goes straight into the face, ``press_m`` deep, at
+        ``press_speed_mps`` (the tip's position task pushes by its error, so the target goes
+        inside until the fingertip sensor feels the face: the state machine then adds the
+        contact to the grasp), and the nudge is never given up (the hung cuboid swings by
+        more than NUDGE_WORSE_RAD while the tip comes over: L4 goal 3, ±12 deg).
+        ``hinge``: :func:`hinge_error`; ``error_rad``: the orientation error to the goal
+        now."""
         err, d, mid = hinge
         tip_w = position + rotation @ tip_local
         n_w = rotation @ normal_local
         pre = tip_w + NUDGE_CLEARANCE_M * n_w
         top = position[2] + float(np.abs(rotation[2]) @ half)
         above = np.r_[pre[:2], max(pre[2], top + above_m)]
-        turned = mid + pin.exp3(d * err) @ (tip_w - NUDGE_PRESS_M * n_w - mid)
-        legs = [(above, speed_mps), (pre, speed_mps), (tip_w, 0.05), (turned, 0.02)]
-        return cls(legs, normal_local, error_rad)
+        if press_m is None:
+            last = (mid + pin.exp3(d * err) @ (tip_w - NUDGE_PRESS_M * n_w - mid), 0.02)
+        else:
+            last = (tip_w - float(press_m) * n_w, float(press_speed_mps))
+        legs = [(above, speed_mps), (pre, speed_mps), (tip_w, 0.05), last]
+        return cls(legs, normal_local, error_rad, give_up=press_m is None)
 
     @property
     def on_face(self) -> bool:
@@ -385,13 +398,19 @@ class Nudge:
         pre-push point)."""
         return self.retracting or self._leg >= 2
 
+    @property
+    def pressing(self) -> bool:
+        """The tip is on its last leg onto or into the face (not backing off)."""
+        return not self.retracting and self._leg >= 3
+
     def update(self, t: float, tip: np.ndarray, rotation: np.ndarray, error_rad: float):
         """The fingertip target at time ``t`` [s] for the tip now at ``tip`` [m], the cuboid
         at ``rotation`` and ``error_rad`` [rad] off the goal: (p, v, a) (3,) each, or None
         once the nudge has backed off the face."""
         self.best_rad = min(self.best_rad, error_rad)
         traj = self._traj
-        if not self.retracting and error_rad > self.best_rad + NUDGE_WORSE_RAD:
+        worse = error_rad > self.best_rad + NUDGE_WORSE_RAD
+        if self.give_up and not self.retracting and worse:
             # the push turned (or slid) it further off: off the face
             self.retracting, self._leg = True, len(self.legs)
             away = tip + NUDGE_CLEARANCE_M * (rotation @ self.normal_local)

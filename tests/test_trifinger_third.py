@@ -1,0 +1,134 @@
+"""The level-4 cuboid hung at the goal: the nudging fingertip joins the grasp QP (three
+contacts), and the controller's add_finger behind it."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from wbc.errors import InvalidInput
+from wbc.trifinger.controller import Gains, TriFingerController
+from wbc.trifinger.episode import make_scene
+from wbc.trifinger.hinge import NUDGE_CLEARANCE_M, NUDGE_WORSE_RAD, Nudge
+
+HALF_M = np.array([0.01, 0.04, 0.01])  # the cuboid: long axis = body y
+_X = np.array([1.0, 0.0, 0.0])
+
+
+@pytest.fixture(scope="module")
+def scene():
+    return make_scene("cuboid")
+
+
+def _held(scene) -> TriFingerController:
+    """The cuboid's controller holding it with fingers 1 and 2 on its ±x faces, coupled,
+    with a position error integral that is not zero."""
+    ctrl = TriFingerController(scene, gains=Gains.cuboid(4))
+    ctrl.grasp((1, 2), np.array([_X, -_X]))
+    ctrl.couple()
+    ctrl.object_pid(0.0, np.full(3, 0.01), np.zeros(3), np.zeros(3))
+    ctrl.object_pid(0.5, np.full(3, 0.01), np.zeros(3), np.zeros(3))
+    return ctrl
+
+
+def test_add_finger_keeps_the_grasp_and_integrals_and_turns_on_the_joined_integral(scene):
+    """The third contact joins with its normal, the others keep theirs, the coupling covers
+    all three, the position integral is kept and the orientation integral takes the joined
+    gain; the next grasp starts from zero again."""
+    ctrl = _held(scene)
+    integral = ctrl.object_pid._integral.value
+    assert np.all(integral > 0.0)
+    ctrl.add_finger(0, np.array([0.0, 0.0, 1.0]))
+    assert ctrl.fingers == (1, 2, 0)
+    assert list(ctrl.wbc.contacts) == ["contact1", "contact2", "contact0"]
+    np.testing.assert_allclose(ctrl.contacts[1].normal, _X)
+    np.testing.assert_allclose(ctrl.contacts[2].normal, -_X)
+    np.testing.assert_allclose(ctrl.contacts[0].normal, [0.0, 0.0, 1.0])
+    assert ctrl.coupling_task is not None and len(ctrl.coupling_task.contacts) == 3
+    np.testing.assert_allclose(ctrl.object_pid._integral.value, integral)  # kept
+    g = ctrl.gains
+    assert g.rotation_ki == 0.0 and ctrl.rotation_ki == g.joined_rotation_ki > 0.0
+    np.testing.assert_allclose(ctrl.rotation_integral.limit, g.joined_rotation_integral_limit_rads)
+
+    # a new grasp starts from zero
+    ctrl.grasp((0, 1), np.array([_X, -_X]))
+    np.testing.assert_allclose(ctrl.object_pid._integral.value, 0.0)
+    assert ctrl.rotation_ki == g.rotation_ki
+    np.testing.assert_allclose(ctrl.rotation_integral.limit, g.rotation_integral_limit_rads)
+
+
+def test_add_finger_rejects_bad_fingers_and_changes_nothing(scene):
+    ctrl = TriFingerController(scene, gains=Gains.cuboid(4))
+    with pytest.raises(InvalidInput, match="grasp to add to"):
+        ctrl.add_finger(0, _X)
+    assert ctrl.fingers == () and len(ctrl.wbc.contacts) == 0
+    ctrl = _held(scene)
+    for bad in (1, 3, -1):
+        with pytest.raises(InvalidInput, match="not in the grasp"):
+            ctrl.add_finger(bad, _X)
+    assert ctrl.fingers == (1, 2) and len(ctrl.wbc.contacts) == 2
+    assert ctrl.rotation_ki == ctrl.gains.rotation_ki
+
+
+def _pressing_nudge() -> tuple[Nudge, np.ndarray, np.ndarray, np.ndarray]:
+    rotation = pin.exp3(np.array([0.0, 0.0, 0.3]))
+    position = np.array([0.02, -0.03, 0.07])
+    tip = np.array([0.0, 0.6 * HALF_M[1], HALF_M[2] + 0.0095])  # over the top face
+    n = np.array([0.0, 0.0, 1.0])
+    tips = position + np.array([[0.0195, 0.0, 0.005], [-0.0195, 0.0, 0.005]]) @ rotation.T
+    d = (tips[1] - tips[0]) / np.linalg.norm(tips[1] - tips[0])
+    hinge = (0.3, d, tips.mean(axis=0))
+    nudge = Nudge.plan(
+        tip, n, position, rotation, HALF_M, hinge, 0.4, 0.3, 0.03, press_m=0.02,
+        press_speed_mps=0.02,
+    )  # fmt: skip
+    return nudge, position + rotation @ tip, rotation @ n, rotation
+
+
+def test_pressing_nudge_goes_into_the_face_and_is_never_given_up():
+    nudge, tip_w, n_w, rotation = _pressing_nudge()
+    (_, _), (pre, _), (at, _), (deep, speed) = nudge.legs
+    np.testing.assert_allclose(pre, tip_w + NUDGE_CLEARANCE_M * n_w)
+    np.testing.assert_allclose(at, tip_w)
+    np.testing.assert_allclose(deep, tip_w - 0.02 * n_w)  # straight in, 20 mm
+    assert speed == 0.02 and not nudge.give_up
+    tip, t, pressing_from = tip_w + 0.05 * n_w, 0.0, None
+    while t < 6.0:
+        error = 0.3 + 2.0 * NUDGE_WORSE_RAD * min(t, 1.0)  # it only gets worse
+        target = nudge.update(t, tip, rotation, error)
+        assert target is not None
+        tip = target[0].copy()
+        if nudge.pressing and pressing_from is None:
+            pressing_from = t
+        t += 0.001
+    assert not nudge.retracting and pressing_from is not None
+    np.testing.assert_allclose(tip, deep, atol=1e-9)  # it stays there, pressing
+
+
+def test_level4_cuboid_third_finger_joins_and_turns_it_about_the_hinge_line():
+    """L4 goal 5 (evaluation set): hung at the goal 38 deg off about its hinge line, the
+    resting finger comes onto a face and joins the grasp (6.6 s); by 8.5 s the cuboid is
+    within 3 deg of the goal orientation. With three_finger_hold off the same nudge pushes
+    it as a position-controlled stop and it is still more than 10 deg off."""
+    from wbc.trifinger import fsm as F
+    from wbc.trifinger.benchmark import goal_set
+    from wbc.trifinger.episode import EpisodeConfig, run_episode
+
+    task = goal_set(4, 6, half_sizes_m=HALF_M)[5]
+    errors = {}
+    for hold in (True, False):
+        systems = []
+
+        def record(t, plant, system, systems=systems):
+            if not systems:
+                system.three_finger_hold = hold  # noqa: B023 (read in this iteration)
+                systems.append(system)
+
+        config = EpisodeConfig(object="cuboid", seconds=8.5, stop_when_held=False, record=False)
+        result = run_episode(task, config, on_tick=record)
+        joined = [e for e in result.events if "joins the grasp" in e]
+        assert bool(joined) == hold, result.events
+        errors[hold] = np.degrees(result.rotation_error_rad)
+        assert isinstance(systems[0], F.TriFingerSystem)
+    assert errors[True] < 3.0 and errors[False] > 10.0, errors
