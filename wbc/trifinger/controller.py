@@ -95,6 +95,11 @@ class Gains:
     #: level 4 (L4 goal 9 held by three fingers stayed 13 deg off with the PD alone)
     joined_rotation_ki: float = 1000.0  #: [1/s³]
     joined_rotation_integral_limit_rads: float = 0.2  #: [rad·s]
+    #: ... and the joined contact's minimum normal force [N]: its push turns the hung
+    #: cuboid about the line through the other two, against gravity only (~1 mN·m: 0.04 N
+    #: at L4 goal 9's push point); with the 0.3 N of min_normal_force_N the QP could not
+    #: balance the moment and asked for ~100 rad/s² of every joint (goal 25: dropped)
+    joined_min_normal_force_N: float = 0.02
     min_normal_force_N: float = 0.3
     max_normal_force_N: float = 6.0
     squeeze_force_N: float = 1.5
@@ -421,6 +426,7 @@ class TriFingerController:
         g = self.gains
         for i, n in zip(fingers, normals_world, strict=True):
             self.contacts[i].set_normal(n)
+            self.contacts[i].min_normal_force = g.min_normal_force_N
             self.wbc.add_contact(self.contacts[i])
         self.fingers = tuple(fingers)
         names = [self.contacts[i].name for i in fingers]
@@ -451,7 +457,8 @@ class TriFingerController:
     def add_finger(self, finger: int, normal_world: np.ndarray) -> None:
         """Add ``finger``'s contact (outward face normal (3,), world) to the grasp now on,
         keeping the others' normals, the error integrals and the coupling; the orientation
-        integral takes ``gains.joined_rotation_ki`` and its bound (until the next grasp).
+        integral takes ``gains.joined_rotation_ki`` and its bound, and the new contact's
+        minimum normal force is ``gains.joined_min_normal_force_N`` (until the next grasp).
 
         Raises:
             InvalidInput: no grasp is on, or ``finger`` is not 0, 1 or 2, or already in it.
@@ -468,6 +475,7 @@ class TriFingerController:
         if coupled:
             self.couple()
         g = self.gains
+        self.contacts[finger].min_normal_force = g.joined_min_normal_force_N
         self.rotation_ki = g.joined_rotation_ki
         self.rotation_integral.limit = as_limit(
             g.joined_rotation_integral_limit_rads, 3, "joined_rotation_integral_limit_rads"
