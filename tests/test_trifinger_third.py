@@ -34,8 +34,9 @@ def _held(scene) -> TriFingerController:
 
 def test_add_finger_keeps_the_grasp_and_integrals_and_turns_on_the_joined_integral(scene):
     """The third contact joins with its normal, the others keep theirs, the coupling covers
-    all three, the position integral is kept and the orientation integral takes the joined
-    gain; the next grasp starts from zero again."""
+    all three, the position integral is kept, the orientation integral takes the joined
+    gain and the new contact the joined minimum normal force; the next grasp starts from
+    zero again, with the usual minimum."""
     ctrl = _held(scene)
     integral = ctrl.object_pid._integral.value
     assert np.all(integral > 0.0)
@@ -50,10 +51,15 @@ def test_add_finger_keeps_the_grasp_and_integrals_and_turns_on_the_joined_integr
     g = ctrl.gains
     assert g.rotation_ki == 0.0 and ctrl.rotation_ki == g.joined_rotation_ki > 0.0
     np.testing.assert_allclose(ctrl.rotation_integral.limit, g.joined_rotation_integral_limit_rads)
+    # the joined contact may push as lightly as the hung cuboid's balance needs
+    assert ctrl.contacts[0].min_normal_force == g.joined_min_normal_force_N < g.min_normal_force_N
+    assert ctrl.contacts[1].min_normal_force == ctrl.contacts[2].min_normal_force
+    assert ctrl.contacts[1].min_normal_force == g.min_normal_force_N
 
     # a new grasp starts from zero
     ctrl.grasp((0, 1), np.array([_X, -_X]))
     np.testing.assert_allclose(ctrl.object_pid._integral.value, 0.0)
+    assert ctrl.contacts[0].min_normal_force == g.min_normal_force_N
     assert ctrl.rotation_ki == g.rotation_ki
     np.testing.assert_allclose(ctrl.rotation_integral.limit, g.rotation_integral_limit_rads)
 

@@ -51,11 +51,20 @@ __all__ = [
     "Gains",
     "TriFingerController",
     "GRAVITY_MPS2",
+    "FALLBACK_DAMPING_NMS_PER_RAD",
     "GraspCouplingTask",
     "cross",
 ]
 
 GRAVITY_MPS2 = 9.81
+#: joint damping of the safe torque on a tick without a QP solution [N·m·s/rad]. The core's
+#: default (1.0, for arm joints) is unstable on the light fingers: applied from the last
+#: velocity over a 1 ms tick it stops a joint of inertia I within one tick when b·dt/I > 1
+#: and reverses it, growing, when > 2; the fingers' smallest joint-space inertia is
+#: ~3.8e-4 kg·m² (b·dt/I = 2.6), and the fallback torques of L4 cuboid goal 14 flipped
+#: between ±0.396 N·m (the limit) from one tick to the next. 0.05: b·dt/I <= 0.13, the
+#: distal joints settle in ~8 ms, the proximal in ~0.1 s
+FALLBACK_DAMPING_NMS_PER_RAD = 0.05
 #: lever arm [m] that scales the moment rows of the wrench task to force units
 MOMENT_ARM_M = 0.03
 
@@ -341,6 +350,7 @@ class TriFingerController:
             solver=solver,
             backup_solver=backup,
             rescue_solver="daqp" if rescue else None,
+            fallback_damping=FALLBACK_DAMPING_NMS_PER_RAD,
         )
         self.solver = solver
         g = self.gains
@@ -480,6 +490,29 @@ class TriFingerController:
         self.rotation_integral.limit = as_limit(
             g.joined_rotation_integral_limit_rads, 3, "joined_rotation_integral_limit_rads"
         )
+
+    def remove_finger(self, finger: int) -> None:
+        """Take ``finger``'s contact out of the grasp now on (the others keep their normals,
+        the position integral and the coupling); the orientation integral starts again from
+        zero with ``gains.rotation_ki`` and its bound.
+
+        Raises:
+            InvalidInput: ``finger`` is not in the grasp, or it is the grasp's last finger.
+        """
+        if finger not in self.fingers or len(self.fingers) < 2:
+            raise InvalidInput(
+                f"finger must be one of the grasp's fingers {self.fingers} (not its last), "
+                f"got {finger!r}"
+            )
+        fingers = tuple(i for i in self.fingers if i != finger)
+        normals = np.array([self.contacts[i].normal for i in fingers])
+        coupled = self.coupling_task is not None
+        self.grasp(fingers, normals, keep_integrals=True)
+        if coupled:
+            self.couple()
+        g = self.gains
+        self.rotation_ki = g.rotation_ki
+        self.rotation_integral = ClippedIntegral(3, g.rotation_integral_limit_rads)
 
     def couple(self) -> None:
         """The object is held (QP mode): add the :class:`GraspCouplingTask`; the fingertip

@@ -52,7 +52,10 @@ roll more than 10 mm past a face's edge as the line through them turns in the ha
 frames from the fingers' IK at both ends, :func:`~wbc.trifinger.hinge.rolling_shifts`) is
 passed over, and a roll whose goal hinges all would is taken last; if every one would, the
 first after all; a hinge or roll grasp that failed is not planned again. Held at the goal
-more than 0.1 rad off about the hinge line, the resting finger nudges it.
+more than 0.1 rad off about the hinge line, the resting finger nudges it: with
+``three_finger_hold`` (the default) it presses into a face until its sensor feels it, and its
+contact then joins the grasp QP (:meth:`TriFingerController.add_finger`), which then controls
+the orientation about the line too, to the end of the episode.
 
 Timeouts of every state, a dropped object (the fingertip sensors lose the object for
 ``drop_time_s``) or a lost grasp go back to Reset, which re-plans from the object's pose; so
@@ -1255,7 +1258,11 @@ class TriFingerSystem:
             # fallback torques for over a second before the drop was detected: back to Reset
             # after _FALLBACK_TICKS ticks of it in a row
             self._fallback_run = self._fallback_run + 1 if self.result.fallback else 0
-            if self._fallback_run >= _FALLBACK_TICKS:
+            if self._fallback_run >= _FALLBACK_TICKS and len(f) > len(self.plan.fingers):
+                # a third finger had joined: the plan's two hold on (a Reset drops it from
+                # the air: L4 goal 14 at 14.6 s, 0.129 -> 0.323)
+                self._let_go_of_third()
+            elif self._fallback_run >= _FALLBACK_TICKS:
                 self.events.append(f"{self.t:.3f} s: QP fallback in {self.state}")
                 self.fsm.fail("no QP solution while holding the object")
 
@@ -1372,6 +1379,21 @@ class TriFingerSystem:
         self.estimator.set_grasp(self._holding, self.tips, self.t)
         self.ctrl.add_finger(k, est.rotation @ normal_local)
         self.events.append(f"{self.t:.3f} s: finger {k} joins the grasp")
+
+    def _let_go_of_third(self) -> None:
+        """_FALLBACK_TICKS ticks in a row without a QP solution while three fingers hold the
+        cuboid: back to the plan's two (their places on it as they were), the third goes
+        home, no more nudges in this grasp."""
+        n = len(self.plan.fingers)
+        third = self._holding[n]
+        self._holding = self.plan.fingers
+        self._tips_local = self._tips_local[:n]
+        self._normals_local = self._normals_local[:n]
+        self.estimator.set_grasp(self._holding, self.tips, self.t)
+        self.ctrl.remove_finger(third)
+        self._nudges = NUDGES
+        self._fallback_run = 0
+        self.events.append(f"{self.t:.3f} s: no QP solution with three fingers: back to two")
 
     def _primitive_done(self, _ctx=None) -> bool:
         # a placed primitive (flip or yaw step) ends as soon as the object is within

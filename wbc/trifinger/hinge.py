@@ -29,7 +29,8 @@ below it. The level-4 cuboid uses that swing to set its orientation:
   hinge is not quite where it was planned. If the cuboid hangs more than :data:`NUDGE_RAD` off
   the goal about the line, the resting finger pushes a face point along the arc about the line
   that turns it by the error, then stays there as a stop (given up if the error grows by
-  :data:`NUDGE_WORSE_RAD` past its best).
+  :data:`NUDGE_WORSE_RAD` past its best); or, pressing (``press_m``), it goes straight into
+  the face until its sensor feels it, and the state machine adds its contact to the grasp.
 
 Everything here is geometry on the estimated pose (no plant, no QP): the state machine
 (:mod:`wbc.trifinger.fsm`) checks reach and drives the controller.
