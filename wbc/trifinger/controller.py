@@ -497,12 +497,13 @@ class TriFingerController:
         zero with ``gains.rotation_ki`` and its bound.
 
         Raises:
-            InvalidInput: ``finger`` is not in the grasp, or it is the grasp's last finger.
+            InvalidInput: ``finger`` is not in the grasp, or the grasp has only two fingers
+                (a grasp keeps at least two: its squeeze needs them).
         """
-        if finger not in self.fingers or len(self.fingers) < 2:
+        if finger not in self.fingers or len(self.fingers) < 3:
             raise InvalidInput(
-                f"finger must be one of the grasp's fingers {self.fingers} (not its last), "
-                f"got {finger!r}"
+                f"finger must be one of the grasp's fingers {self.fingers}, of three (a grasp "
+                f"keeps at least two), got {finger!r}"
             )
         fingers = tuple(i for i in self.fingers if i != finger)
         normals = np.array([self.contacts[i].normal for i in fingers])
