@@ -51,20 +51,11 @@ __all__ = [
     "Gains",
     "TriFingerController",
     "GRAVITY_MPS2",
-    "FALLBACK_DAMPING_NMS_PER_RAD",
     "GraspCouplingTask",
     "cross",
 ]
 
 GRAVITY_MPS2 = 9.81
-#: joint damping of the safe torque on a tick without a QP solution [N·m·s/rad]. The core's
-#: default (1.0, for arm joints) is unstable on the light fingers: applied from the last
-#: velocity over a 1 ms tick it stops a joint of inertia I within one tick when b·dt/I > 1
-#: and reverses it, growing, when > 2; the fingers' smallest joint-space inertia is
-#: ~3.8e-4 kg·m² (b·dt/I = 2.6), and the fallback torques of L4 cuboid goal 14 flipped
-#: between ±0.396 N·m (the limit) from one tick to the next. 0.05: b·dt/I <= 0.13, the
-#: distal joints settle in ~8 ms, the proximal in ~0.1 s
-FALLBACK_DAMPING_NMS_PER_RAD = 0.05
 #: lever arm [m] that scales the moment rows of the wrench task to force units
 MOMENT_ARM_M = 0.03
 
@@ -343,14 +334,21 @@ class TriFingerController:
             solver = "daqp" if is_elongated(half) else "proxsuite"
         # the backup solver behind the main one; daqp (the cuboid) has none (see ``solver``)
         backup = {"daqp": None, "proxsuite": "daqp"}.get(solver, "proxqp")
-        # torque limits: model effort limits
+        # torque limits: model effort limits. The safe fallback torque keeps the core's joint
+        # damping (1.0 N·m·s/rad), which is unstable on the fingers: applied from the last
+        # velocity over a 1 ms tick it reverses a joint, growing, when b·dt/I > 2, and the
+        # fingers' smallest joint-space inertia is ~3.8e-4 kg·m² (b·dt/I = 2.6): on a run of
+        # failed ticks the torques flip between the limits each tick (L4 cuboid goal 14),
+        # which holds the fingers where they are. A stable 0.05 let them go instead: with it
+        # (and the three-finger hold) the 40 L4 cuboid goals 0-39 gave 0.0708 / 0.1989
+        # against 0.0611 / 0.1803 (goals 1 / 4 / 25 / 26 0.016 / 0.043 / 0.052 / 0.260 ->
+        # 0.173 / 0.139 / 0.162 / 0.493). A fallback that holds the grasp is not built yet
         self.wbc = WholeBodyController(
             self.robot,
             dt=dt,
             solver=solver,
             backup_solver=backup,
             rescue_solver="daqp" if rescue else None,
-            fallback_damping=FALLBACK_DAMPING_NMS_PER_RAD,
         )
         self.solver = solver
         g = self.gains
