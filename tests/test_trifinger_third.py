@@ -1,5 +1,5 @@
 """The level-4 cuboid hung at the goal: the nudging fingertip joins the grasp QP (three
-contacts), and the controller's add_finger / remove_finger behind it."""
+contacts), and the controller's add_finger behind it."""
 
 from __future__ import annotations
 
@@ -32,12 +32,11 @@ def _held(scene) -> TriFingerController:
     return ctrl
 
 
-def test_add_and_remove_finger_keep_the_grasp_and_integrals(scene):
+def test_add_finger_keeps_the_grasp_and_integrals(scene):
     """The third contact joins with its normal, the others keep theirs, the coupling covers
     all three, the position integral is kept, the orientation integral takes the joined
     gain and the new contact the joined minimum normal force; the next grasp starts from
-    zero again, with the usual minimum. remove_finger goes back to the two, the
-    orientation integral to the usual gain."""
+    zero again, with the usual minimum."""
     ctrl = _held(scene)
     integral = ctrl.object_pid._integral.value
     assert np.all(integral > 0.0)
@@ -57,14 +56,6 @@ def test_add_and_remove_finger_keep_the_grasp_and_integrals(scene):
     assert ctrl.contacts[1].min_normal_force == ctrl.contacts[2].min_normal_force
     assert ctrl.contacts[1].min_normal_force == g.min_normal_force_N
 
-    ctrl.remove_finger(0)  # back to the two (a QP failure run while three hold)
-    assert ctrl.fingers == (1, 2) and list(ctrl.wbc.contacts) == ["contact1", "contact2"]
-    assert ctrl.coupling_task is not None and len(ctrl.coupling_task.contacts) == 2
-    np.testing.assert_allclose(ctrl.contacts[1].normal, _X)
-    np.testing.assert_allclose(ctrl.object_pid._integral.value, integral)
-    assert ctrl.rotation_ki == g.rotation_ki
-    np.testing.assert_allclose(ctrl.rotation_integral.limit, g.rotation_integral_limit_rads)
-
     # a new grasp starts from zero
     ctrl.grasp((0, 1), np.array([_X, -_X]))
     np.testing.assert_allclose(ctrl.object_pid._integral.value, 0.0)
@@ -73,7 +64,7 @@ def test_add_and_remove_finger_keep_the_grasp_and_integrals(scene):
     np.testing.assert_allclose(ctrl.rotation_integral.limit, g.rotation_integral_limit_rads)
 
 
-def test_add_and_remove_finger_reject_bad_fingers_and_change_nothing(scene):
+def test_add_finger_rejects_bad_fingers_and_changes_nothing(scene):
     ctrl = TriFingerController(scene, gains=Gains.cuboid(4))
     with pytest.raises(InvalidInput, match="grasp to add to"):
         ctrl.add_finger(0, _X)
@@ -84,14 +75,6 @@ def test_add_and_remove_finger_reject_bad_fingers_and_change_nothing(scene):
             ctrl.add_finger(bad, _X)
     assert ctrl.fingers == (1, 2) and len(ctrl.wbc.contacts) == 2
     assert ctrl.rotation_ki == ctrl.gains.rotation_ki
-    for bad in (0, 5, 2):  # not in the grasp, no finger, or the grasp's second of two
-        with pytest.raises(InvalidInput, match="at least two"):
-            ctrl.remove_finger(bad)
-    assert ctrl.fingers == (1, 2) and len(ctrl.wbc.contacts) == 2
-    ctrl.add_finger(0, _X)
-    with pytest.raises(InvalidInput, match="grasp's fingers"):
-        ctrl.remove_finger(4)
-    assert ctrl.fingers == (1, 2, 0) and len(ctrl.wbc.contacts) == 3
 
 
 def _pressing_nudge() -> tuple[Nudge, np.ndarray, np.ndarray, np.ndarray]:

@@ -340,7 +340,8 @@ class TriFingerController:
         # fingers' smallest joint-space inertia is ~3.8e-4 kg·m² (b·dt/I = 2.6): on a run of
         # failed ticks the torques flip between the limits each tick (L4 cuboid goal 14),
         # which holds the fingers where they are. A stable 0.05 let them go instead: with it
-        # (and the three-finger hold) the 40 L4 cuboid goals 0-39 gave 0.0708 / 0.1989
+        # (the three-finger hold on, and back to two fingers on a run of failed ticks while
+        # three held) the 40 L4 cuboid goals 0-39 gave 0.0708 / 0.1989
         # against 0.0611 / 0.1803 (goals 1 / 4 / 25 / 26 0.016 / 0.043 / 0.052 / 0.260 ->
         # 0.173 / 0.139 / 0.162 / 0.493). A fallback that holds the grasp is not built yet
         self.wbc = WholeBodyController(
@@ -488,30 +489,6 @@ class TriFingerController:
         self.rotation_integral.limit = as_limit(
             g.joined_rotation_integral_limit_rads, 3, "joined_rotation_integral_limit_rads"
         )
-
-    def remove_finger(self, finger: int) -> None:
-        """Take ``finger``'s contact out of the grasp now on (the others keep their normals,
-        the position integral and the coupling); the orientation integral starts again from
-        zero with ``gains.rotation_ki`` and its bound.
-
-        Raises:
-            InvalidInput: ``finger`` is not in the grasp, or the grasp has only two fingers
-                (a grasp keeps at least two: its squeeze needs them).
-        """
-        if finger not in self.fingers or len(self.fingers) < 3:
-            raise InvalidInput(
-                f"finger must be one of the grasp's fingers {self.fingers}, of three (a grasp "
-                f"keeps at least two), got {finger!r}"
-            )
-        fingers = tuple(i for i in self.fingers if i != finger)
-        normals = np.array([self.contacts[i].normal for i in fingers])
-        coupled = self.coupling_task is not None
-        self.grasp(fingers, normals, keep_integrals=True)
-        if coupled:
-            self.couple()
-        g = self.gains
-        self.rotation_ki = g.rotation_ki
-        self.rotation_integral = ClippedIntegral(3, g.rotation_integral_limit_rads)
 
     def couple(self) -> None:
         """The object is held (QP mode): add the :class:`GraspCouplingTask`; the fingertip

@@ -318,9 +318,15 @@ class TriFingerSystem:
         #: 0.1943 / 0.1428 with it
         self.avoid_failed = True
         self._failed_plans: list[GraspPlan] = []
-        #: the cuboid at level 4: a nudging fingertip that touches its face joins the grasp
-        #: QP (:meth:`_hold_with`): the three contacts control the orientation about the
-        #: hinge line too (the nudge alone pushes it as a position-controlled stop)
+        #: the cuboid at level 4: the nudging fingertip presses into its face and, once its
+        #: sensor feels it, joins the grasp QP (:meth:`_hold_with`): the three contacts
+        #: control the orientation about the hinge line too. The nudge alone pushes it as a
+        #: position-controlled stop, with ~0.04 N (L4 goal 9: 22 deg off to the end). On the
+        #: 60 goals (0-19 / 20-39 / 40-59) mean 0.0660 / 0.1943 / 0.1428 without it, 0.0611
+        #: / 0.1803 / 0.1717 with it, success 35 / 15 / 25 -> 65 / 30 / 40 %, median 0.055 /
+        #: 0.093 / 0.089 -> 0.024 / 0.080 / 0.080; training goals 41 and 47 were dropped
+        #: after QP failures (0.083 / 0.094 -> 0.621 / 0.441). Back to two fingers on a run of
+        #: failed ticks while three held, instead of the Reset: goals 0-39 0.0736 / 0.1854
         self.three_finger_hold = True
         self._holding: tuple[int, ...] = ()
         self._tips_local = np.zeros((0, 3))
@@ -1258,11 +1264,7 @@ class TriFingerSystem:
             # fallback torques for over a second before the drop was detected: back to Reset
             # after _FALLBACK_TICKS ticks of it in a row
             self._fallback_run = self._fallback_run + 1 if self.result.fallback else 0
-            if self._fallback_run >= _FALLBACK_TICKS and len(f) > len(self.plan.fingers):
-                # a third finger had joined: the plan's two hold on (a Reset drops it from
-                # the air: L4 goal 14 at 14.6 s, 0.129 -> 0.323)
-                self._let_go_of_third()
-            elif self._fallback_run >= _FALLBACK_TICKS:
+            if self._fallback_run >= _FALLBACK_TICKS:
                 self.events.append(f"{self.t:.3f} s: QP fallback in {self.state}")
                 self.fsm.fail("no QP solution while holding the object")
 
@@ -1379,21 +1381,6 @@ class TriFingerSystem:
         self.estimator.set_grasp(self._holding, self.tips, self.t)
         self.ctrl.add_finger(k, est.rotation @ normal_local)
         self.events.append(f"{self.t:.3f} s: finger {k} joins the grasp")
-
-    def _let_go_of_third(self) -> None:
-        """_FALLBACK_TICKS ticks in a row without a QP solution while three fingers hold the
-        cuboid: back to the plan's two (their places on it as they were), the third goes
-        home, no more nudges in this grasp."""
-        n = len(self.plan.fingers)
-        third = self._holding[n]
-        self._holding = self.plan.fingers
-        self._tips_local = self._tips_local[:n]
-        self._normals_local = self._normals_local[:n]
-        self.estimator.set_grasp(self._holding, self.tips, self.t)
-        self.ctrl.remove_finger(third)
-        self._nudges = NUDGES
-        self._fallback_run = 0
-        self.events.append(f"{self.t:.3f} s: no QP solution with three fingers: back to two")
 
     def _primitive_done(self, _ctx=None) -> bool:
         # a placed primitive (flip or yaw step) ends as soon as the object is within
