@@ -326,7 +326,7 @@ class TriFingerSystem:
         #: / 0.1803 / 0.1717 with it, success 35 / 15 / 25 -> 65 / 30 / 40 %, median 0.055 /
         #: 0.093 / 0.089 -> 0.024 / 0.080 / 0.080; training goals 41 and 47 were dropped
         #: after QP failures (0.083 / 0.094 -> 0.621 / 0.441). Back to two fingers on a run of
-        #: failed ticks while three held, instead of the Reset: goals 0-39 0.0736 / 0.1854
+        #: failed ticks while three held, instead of the Reset: 0.0736 / 0.1854 / 0.1797
         self.three_finger_hold = True
         self._holding: tuple[int, ...] = ()
         self._tips_local = np.zeros((0, 3))
