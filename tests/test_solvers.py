@@ -153,3 +153,17 @@ def test_rescue_solver_must_be_a_qpsolvers_backend():
         WholeBodyController(panda(), rescue_solver="proxsuite")
     with pytest.raises(SolverNotFound, match="not installed"):
         WholeBodyController(panda(), rescue_solver="no_such_solver")
+
+
+def test_set_rescue_solver_switches_it_and_rejects_bad_names_unchanged():
+    ctrl = WholeBodyController(panda(), rescue_solver=None)
+    assert ctrl.rescue_solver is None
+    ctrl.set_rescue_solver("daqp")
+    assert ctrl.rescue_solver == "daqp"
+    with pytest.raises(InvalidInput, match="rescue_solver must be a qpsolvers back-end"):
+        ctrl.set_rescue_solver("proxsuite")
+    with pytest.raises(SolverNotFound, match="not installed"):
+        ctrl.set_rescue_solver("no_such_solver")
+    assert ctrl.rescue_solver == "daqp"  # unchanged by the bad names
+    ctrl.set_rescue_solver(None)
+    assert ctrl.rescue_solver is None

@@ -35,9 +35,10 @@ def _held(scene) -> TriFingerController:
 def test_add_finger_keeps_the_grasp_and_integrals(scene):
     """The third contact joins with its normal, the others keep theirs, the coupling covers
     all three, the position integral is kept, the orientation integral takes the joined
-    gain and the new contact the joined minimum normal force; the next grasp starts from
-    zero again, with the usual minimum."""
+    gain and the new contact the joined minimum normal force, and the QP gets its rescue
+    solver; the next grasp starts from zero again, with the usual minimum and no rescue."""
     ctrl = _held(scene)
+    assert ctrl.wbc.rescue_solver is None
     integral = ctrl.object_pid._integral.value
     assert np.all(integral > 0.0)
     ctrl.add_finger(0, np.array([0.0, 0.0, 1.0]))
@@ -56,10 +57,12 @@ def test_add_finger_keeps_the_grasp_and_integrals(scene):
     assert ctrl.contacts[1].min_normal_force == ctrl.contacts[2].min_normal_force
     assert ctrl.contacts[1].min_normal_force == g.min_normal_force_N
 
+    assert ctrl.wbc.rescue_solver == "daqp"  # the joined grasp's QP has its rescue
     # a new grasp starts from zero
     ctrl.grasp((0, 1), np.array([_X, -_X]))
     np.testing.assert_allclose(ctrl.object_pid._integral.value, 0.0)
     assert ctrl.contacts[0].min_normal_force == g.min_normal_force_N
+    assert ctrl.wbc.rescue_solver is None  # as built (rescue=False)
     assert ctrl.rotation_ki == g.rotation_ki
     np.testing.assert_allclose(ctrl.rotation_integral.limit, g.rotation_integral_limit_rads)
 

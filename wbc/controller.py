@@ -136,14 +136,8 @@ class WholeBodyController:
         self.solver_name = solver
         make_solver(solver)  # fail now on an unknown name
         self._backup = None if backup_solver is None else make_solver(backup_solver)
-        if rescue_solver == "proxsuite":
-            raise InvalidInput(
-                "rescue_solver must be a qpsolvers back-end (it solves the Jacobi-scaled "
-                "problem), e.g. 'daqp', or None; got 'proxsuite'"
-            )
-        self._rescue = (
-            None if rescue_solver is None else make_solver(rescue_solver, jacobi_scaling=True)
-        )
+        self._rescue = None
+        self.set_rescue_solver(rescue_solver)
         self.regularization = float(regularization)
         self.cascade_tolerance = float(cascade_tolerance)
         self.fallback_damping = as_gain(fallback_damping, robot.na, "fallback_damping")
@@ -339,6 +333,25 @@ class WholeBodyController:
         self._ctx = TickContext(self.state, layout, self.dt, self._Jc, self._dJc)
         self._solvers = [make_solver(self.solver_name) for _ in self._levels]
         self._reg = self.regularization * np.eye(nx)
+
+    def set_rescue_solver(self, name: str | None) -> None:
+        """The ``rescue_solver`` (see the class) from the next tick on; ``None`` for none.
+
+        Raises:
+            InvalidInput: ``"proxsuite"`` (the rescue solves the Jacobi-scaled problem through
+                qpsolvers), or an unknown name (nothing is changed).
+        """
+        if name == "proxsuite":
+            raise InvalidInput(
+                "rescue_solver must be a qpsolvers back-end (it solves the Jacobi-scaled "
+                "problem), e.g. 'daqp', or None; got 'proxsuite'"
+            )
+        self._rescue = None if name is None else make_solver(name, jacobi_scaling=True)
+
+    @property
+    def rescue_solver(self) -> str | None:
+        """The rescue solver's name, or None."""
+        return None if self._rescue is None else self._rescue.name
 
     def reset_solver(self) -> None:
         """Forget the solvers' warm starts: the next tick solves from scratch (reproducible

@@ -352,6 +352,11 @@ class TriFingerController:
             rescue_solver="daqp" if rescue else None,
         )
         self.solver = solver
+        self._rescue = "daqp" if rescue else None  # the rescue of every new grasp
+        #: a finger joined by :meth:`add_finger` turns the Jacobi-scaled daqp rescue on until
+        #: the next :meth:`release` (a three-contact cuboid grasp QP reaches a condition number of ~1e16:
+        #: L4 goal 4 as the third contact joined, which daqp fails and the rescue solves)
+        self.rescue_joined = True
         g = self.gains
         self.tip_tasks = [
             FrameTask.position(f"tip{i}", frame, kp=g.tip_kp, kd=g.tip_kd, weight=g.tip_weight)
@@ -414,7 +419,9 @@ class TriFingerController:
             task.controller = PD(kp, kd, dim=3)
 
     def release(self) -> None:
-        """Remove every contact and force task (free fingertip motion)."""
+        """Remove every contact and force task (free fingertip motion); the rescue solver as
+        built (``rescue``)."""
+        self.wbc.set_rescue_solver(self._rescue)
         for task in self._force_tasks:
             self.wbc.remove_task(task.name)
         self._force_tasks = []
@@ -484,6 +491,8 @@ class TriFingerController:
         if coupled:
             self.couple()
         g = self.gains
+        if self.rescue_joined:
+            self.wbc.set_rescue_solver("daqp")
         self.contacts[finger].min_normal_force = g.joined_min_normal_force_N
         self.rotation_ki = g.joined_rotation_ki
         self.rotation_integral.limit = as_limit(
