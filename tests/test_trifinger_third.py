@@ -35,8 +35,9 @@ def _held(scene) -> TriFingerController:
 def test_add_finger_keeps_the_grasp_and_integrals(scene):
     """The third contact joins with its normal, the others keep theirs, the coupling covers
     all three, the position integral is kept, the orientation integral takes the joined
-    gain and the new contact the joined minimum normal force, and the QP gets its rescue
-    solver; the next grasp starts from zero again, with the usual minimum and no rescue."""
+    gain and the new contact the joined minimum normal force; the next grasp starts from
+    zero again, with the usual minimum. With rescue_joined the joined grasp's QP has the
+    rescue solver, until the next release."""
     ctrl = _held(scene)
     assert ctrl.wbc.rescue_solver is None
     integral = ctrl.object_pid._integral.value
@@ -57,7 +58,13 @@ def test_add_finger_keeps_the_grasp_and_integrals(scene):
     assert ctrl.contacts[1].min_normal_force == ctrl.contacts[2].min_normal_force
     assert ctrl.contacts[1].min_normal_force == g.min_normal_force_N
 
-    assert ctrl.wbc.rescue_solver == "daqp"  # the joined grasp's QP has its rescue
+    assert ctrl.wbc.rescue_solver is None  # rescue_joined is off by default
+    ctrl.release()
+    ctrl.rescue_joined = True
+    ctrl.grasp((1, 2), np.array([_X, -_X]))
+    ctrl.add_finger(0, np.array([0.0, 0.0, 1.0]))
+    assert ctrl.wbc.rescue_solver == "daqp"
+
     # a new grasp starts from zero
     ctrl.grasp((0, 1), np.array([_X, -_X]))
     np.testing.assert_allclose(ctrl.object_pid._integral.value, 0.0)

@@ -354,9 +354,13 @@ class TriFingerController:
         self.solver = solver
         self._rescue = "daqp" if rescue else None  # the rescue of every new grasp
         #: a finger joined by :meth:`add_finger` turns the Jacobi-scaled daqp rescue on until
-        #: the next :meth:`release` (a three-contact cuboid grasp QP reaches a condition number of ~1e16:
-        #: L4 goal 4 as the third contact joined, which daqp fails and the rescue solves)
-        self.rescue_joined = True
+        #: the next :meth:`release` (default off). The three-contact cuboid grasp QP reaches a
+        #: condition number of ~4e16 (L4 goal 4 as the third contact joined), which daqp
+        #: fails and the rescue solves; but as with the rescue on everywhere (see
+        #: ``rescue``), carrying on with those solutions did worse than the safe torque and
+        #: the Reset: on L4 cuboid goals 0-39 0.0915 / 0.2042 with it, 0.0611 / 0.1803
+        #: without (goals 4 / 25 / 30 0.043 / 0.052 / 0.067 -> 0.637 / 0.363 / 0.185)
+        self.rescue_joined = False
         g = self.gains
         self.tip_tasks = [
             FrameTask.position(f"tip{i}", frame, kp=g.tip_kp, kd=g.tip_kd, weight=g.tip_weight)
