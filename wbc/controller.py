@@ -136,7 +136,7 @@ class WholeBodyController:
         self.solver_name = solver
         make_solver(solver)  # fail now on an unknown name
         self._backup = None if backup_solver is None else make_solver(backup_solver)
-        self._rescue = None
+        self._rescue: QpSolver | None = None
         self.set_rescue_solver(rescue_solver)
         self.regularization = float(regularization)
         self.cascade_tolerance = float(cascade_tolerance)
