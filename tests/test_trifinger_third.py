@@ -124,9 +124,9 @@ def test_pressing_nudge_goes_into_the_face_and_is_never_given_up():
 
 def test_level4_cuboid_third_finger_joins_and_turns_it_about_the_hinge_line():
     """L4 goal 5 (evaluation set): hung at the goal 38 deg off about its hinge line, the
-    resting finger comes onto a face and joins the grasp (6.6 s); by 8.5 s the cuboid is
-    within 3 deg of the goal orientation. With three_finger_hold off the same nudge pushes
-    it as a position-controlled stop and it is still more than 10 deg off."""
+    resting finger comes onto a face and joins the grasp (6.6 s); at 8.5 s the cuboid is
+    within 3 deg of the goal orientation (0.06 deg measured). With three_finger_hold off the
+    nudge is given up (6.9 s) and the cuboid dropped (7.1 s): 65 deg off at 8.5 s."""
     from wbc.trifinger import fsm as F
     from wbc.trifinger.benchmark import goal_set
     from wbc.trifinger.episode import EpisodeConfig, run_episode
