@@ -328,6 +328,9 @@ class TriFingerSystem:
         #: after QP failures (0.083 / 0.094 -> 0.621 / 0.441). Back to two fingers on a run of
         #: failed ticks while three held, instead of the Reset: 0.0736 / 0.1854 / 0.1797
         self.three_finger_hold = True
+        #: ... and a run of _FALLBACK_TICKS QP failures while three fingers hold goes back to
+        #: Reset, as with two (False: it carries on, the safe torque on those ticks)
+        self.joined_fallback_reset = True
         self._holding: tuple[int, ...] = ()
         self._tips_local = np.zeros((0, 3))
         self._normals_local = np.zeros((0, 3))
@@ -1264,7 +1267,8 @@ class TriFingerSystem:
             # fallback torques for over a second before the drop was detected: back to Reset
             # after _FALLBACK_TICKS ticks of it in a row
             self._fallback_run = self._fallback_run + 1 if self.result.fallback else 0
-            if self._fallback_run >= _FALLBACK_TICKS:
+            joined = len(f) > len(self.plan.fingers)
+            if self._fallback_run >= _FALLBACK_TICKS and (self.joined_fallback_reset or not joined):
                 self.events.append(f"{self.t:.3f} s: QP fallback in {self.state}")
                 self.fsm.fail("no QP solution while holding the object")
 
