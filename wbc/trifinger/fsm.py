@@ -329,7 +329,9 @@ class TriFingerSystem:
         #: failed ticks while three held, instead of the Reset: 0.0736 / 0.1854 / 0.1797
         self.three_finger_hold = True
         #: ... and a run of _FALLBACK_TICKS QP failures while three fingers hold goes back to
-        #: Reset, as with two (False: it carries on, the safe torque on those ticks)
+        #: Reset, as with two (False: it carries on, the safe torque on those ticks). Off, on
+        #: the 60 goals: 0.0635 / 0.1933 / 0.1705 against 0.0611 / 0.1803 / 0.1717 (goals 4 /
+        #: 30 / 39 / 59 0.043 / 0.067 / 0.030 / 0.013 -> 0.090 / 0.294 / 0.088 / 0.048)
         self.joined_fallback_reset = True
         self._holding: tuple[int, ...] = ()
         self._tips_local = np.zeros((0, 3))
