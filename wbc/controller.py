@@ -79,6 +79,17 @@ class QpProblem:
     regularization: float
 
 
+def _check_regularization(value) -> float:
+    """``value`` as a float ε > 0 (finite), else :class:`InvalidInput`."""
+    try:
+        eps = float(value)
+    except (TypeError, ValueError):
+        eps = float("nan")
+    if not (np.isfinite(eps) and eps > 0):
+        raise InvalidInput(f"regularization must be a finite number > 0, got {value!r}")
+    return eps
+
+
 class WholeBodyController:
     """Tasks, contacts and constraints of one robot, solved as a QP each tick.
 
@@ -126,8 +137,7 @@ class WholeBodyController:
             )
         if not (np.isfinite(dt) and dt > 0):
             raise InvalidInput(f"dt must be > 0 [s], got {dt}")
-        if not regularization > 0:
-            raise InvalidInput(f"regularization must be > 0, got {regularization}")
+        _check_regularization(regularization)
         if not cascade_tolerance > 0:
             raise InvalidInput(f"cascade_tolerance must be > 0, got {cascade_tolerance}")
         self.robot = robot
@@ -352,6 +362,16 @@ class WholeBodyController:
     def rescue_solver(self) -> str | None:
         """The rescue solver's name, or None."""
         return None if self._rescue is None else self._rescue.name
+
+    def set_regularization(self, regularization: float) -> None:
+        """The ``regularization`` ε of ``ε ‖x‖²`` (see the class) from the next tick on.
+
+        Raises:
+            InvalidInput: ε not a finite number > 0 (nothing is changed).
+        """
+        eps = _check_regularization(regularization)
+        self.regularization = eps
+        self._reg = eps * np.eye(self._layout.nx)
 
     def reset_solver(self) -> None:
         """Forget the solvers' warm starts: the next tick solves from scratch (reproducible

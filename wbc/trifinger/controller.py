@@ -100,6 +100,14 @@ class Gains:
     #: at L4 goal 9's push point); with the 0.3 N of min_normal_force_N the QP could not
     #: balance the moment and asked for ~100 rad/s² of every joint (goal 25: dropped)
     joined_min_normal_force_N: float = 0.02
+    #: ... and the QP's regularisation ε ‖x‖² while three contacts hold (the controller's is
+    #: 1e-6). The three-contact grasp QP's Hessian reaches a condition number of ~2e14: the
+    #: light cuboid's coupling rows weigh its contact forces at ~2e9 (1 mN of force is
+    #: metres per second squared of fingertip acceleration), and daqp cycles to its
+    #: iteration limit on it (L4 goal 59 as its third finger joined: 10000 iterations,
+    #: no solution, ten such ticks and a Reset). With 1e-4 it solves in 6 iterations; the
+    #: solution has less joint acceleration (its cost: 1e-4 per (rad/s²)²) than the exact one
+    joined_regularization: float = 1e-4
     min_normal_force_N: float = 0.3
     max_normal_force_N: float = 6.0
     squeeze_force_N: float = 1.5
@@ -352,6 +360,7 @@ class TriFingerController:
             rescue_solver="daqp" if rescue else None,
         )
         self.solver = solver
+        self._regularization = self.wbc.regularization  # restored by every release()
         self._rescue = "daqp" if rescue else None  # the rescue of every new grasp
         #: a finger joined by :meth:`add_finger` turns the Jacobi-scaled daqp rescue on until
         #: the next :meth:`release` (default off). The three-contact cuboid grasp QP reaches a
@@ -426,6 +435,7 @@ class TriFingerController:
         """Remove every contact and force task (free fingertip motion); the rescue solver as
         built (``rescue``)."""
         self.wbc.set_rescue_solver(self._rescue)
+        self.wbc.set_regularization(self._regularization)
         for task in self._force_tasks:
             self.wbc.remove_task(task.name)
         self._force_tasks = []
@@ -477,8 +487,9 @@ class TriFingerController:
     def add_finger(self, finger: int, normal_world: np.ndarray) -> None:
         """Add ``finger``'s contact (outward face normal (3,), world) to the grasp now on,
         keeping the others' normals, the error integrals and the coupling; the orientation
-        integral takes ``gains.joined_rotation_ki`` and its bound, and the new contact's
-        minimum normal force is ``gains.joined_min_normal_force_N`` (until the next grasp).
+        integral takes ``gains.joined_rotation_ki`` and its bound, the new contact's minimum
+        normal force is ``gains.joined_min_normal_force_N`` and the QP's regularisation
+        ``gains.joined_regularization`` (until the next grasp or release).
 
         Raises:
             InvalidInput: no grasp is on, or ``finger`` is not 0, 1 or 2, or already in it.
@@ -490,14 +501,32 @@ class TriFingerController:
                 f"finger must be one of 0, 1, 2 not in the grasp {self.fingers}, got {finger!r}"
             )
         normals = [self.contacts[i].normal for i in self.fingers] + [normal_world]
-        coupled = self.coupling_task is not None
+        old_wrench, old_squeeze, old_coupling = (
+            self.wrench_task,
+            self.squeeze_task,
+            self.coupling_task,
+        )
         self.grasp(self.fingers + (finger,), np.array(normals), keep_integrals=True)
-        if coupled:
+        if old_coupling is not None:
             self.couple()
+        # the new tasks start from this tick's references (the object centre, its state and
+        # the wrench command): the finger joins after set_grasp_references, and built fresh
+        # they sat at the world origin with a zero wrench for the tick it joined (L4 cuboid
+        # goal 59: levers of ~0.15 m, a Hessian of condition ~3e18, daqp failed that tick)
+        if old_wrench is not None and self.wrench_task is not None:
+            self.wrench_task.set_object_center(old_wrench.center)
+            self.wrench_task.set_target(old_wrench.target)
+        if old_squeeze is not None and self.squeeze_task is not None:
+            self.squeeze_task.set_object_center(old_squeeze.center)
+        if old_coupling is not None and self.coupling_task is not None:
+            self.coupling_task.set_object_state(
+                old_coupling.center, old_coupling.rotation, old_coupling.omega
+            )
         g = self.gains
         if self.rescue_joined:
             self.wbc.set_rescue_solver("daqp")
         self.contacts[finger].min_normal_force = g.joined_min_normal_force_N
+        self.wbc.set_regularization(g.joined_regularization)
         self.rotation_ki = g.joined_rotation_ki
         self.rotation_integral.limit = as_limit(
             g.joined_rotation_integral_limit_rads, 3, "joined_rotation_integral_limit_rads"
