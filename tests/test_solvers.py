@@ -167,3 +167,22 @@ def test_set_rescue_solver_switches_it_and_rejects_bad_names_unchanged():
     assert ctrl.rescue_solver == "daqp"  # unchanged by the bad names
     ctrl.set_rescue_solver(None)
     assert ctrl.rescue_solver is None
+
+
+def test_set_regularization_changes_the_next_hessian_and_rejects_bad_values_unchanged():
+    robot = panda()
+    ctrl = WholeBodyController(robot)
+    ctrl.add_task(PostureTask("posture", robot, kp=10.0))
+    q, v = panda_q(), np.zeros(robot.nv)
+    H0 = ctrl.build(q, v).levels[0].H.copy()
+    ctrl.set_regularization(1e-3)
+    assert ctrl.regularization == 1e-3
+    H1 = ctrl.build(q, v).levels[0].H
+    np.testing.assert_allclose(H1 - H0, (1e-3 - 1e-6) * np.eye(H0.shape[0]), atol=1e-12)
+    for bad in (0.0, -1e-4, float("nan"), float("inf"), "abc", None):
+        with pytest.raises(InvalidInput, match="regularization must be a finite number > 0"):
+            ctrl.set_regularization(bad)
+        assert ctrl.regularization == 1e-3
+    np.testing.assert_allclose(ctrl.build(q, v).levels[0].H, H1)  # unchanged
+    with pytest.raises(InvalidInput, match="regularization must be a finite number > 0"):
+        WholeBodyController(robot, regularization=float("inf"))

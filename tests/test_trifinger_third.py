@@ -59,7 +59,9 @@ def test_add_finger_keeps_the_grasp_and_integrals(scene):
     assert ctrl.contacts[1].min_normal_force == g.min_normal_force_N
 
     assert ctrl.wbc.rescue_solver is None  # rescue_joined is off by default
+    assert ctrl.wbc.regularization == g.joined_regularization != ctrl._regularization
     ctrl.release()
+    assert ctrl.wbc.regularization == ctrl._regularization == 1e-6  # as built
     ctrl.rescue_joined = True
     ctrl.grasp((1, 2), np.array([_X, -_X]))
     ctrl.add_finger(0, np.array([0.0, 0.0, 1.0]))
@@ -72,6 +74,42 @@ def test_add_finger_keeps_the_grasp_and_integrals(scene):
     assert ctrl.wbc.rescue_solver is None  # as built (rescue=False)
     assert ctrl.rotation_ki == g.rotation_ki
     np.testing.assert_allclose(ctrl.rotation_integral.limit, g.rotation_integral_limit_rads)
+
+
+def test_add_finger_starts_the_new_tasks_from_the_ticks_references(scene):
+    """The finger joins after the tick's set_grasp_references: the tasks rebuilt for three
+    contacts carry that tick's object centre, wrench command and object state (new, they
+    sat at the world origin with a zero wrench for that tick)."""
+    from types import SimpleNamespace
+
+    ctrl = _held(scene)
+    rotation = pin.exp3(np.array([0.1, -0.2, 0.3]))
+    estimate = SimpleNamespace(
+        position=np.array([0.02, -0.03, 0.07]),
+        rotation=rotation,
+        velocity=np.array([0.01, 0.0, -0.02]),
+        angular_velocity=np.array([0.0, 0.4, -0.1]),
+    )
+    reference = SimpleNamespace(
+        position=estimate.position + 0.005,
+        rotation=rotation,
+        velocity=np.zeros(3),
+        acceleration=np.zeros(3),
+        angular_velocity=np.zeros(3),
+        angular_acceleration=np.zeros(3),
+    )
+    tips = estimate.position + np.array([[0.0195, 0.0, 0.0], [-0.0195, 0.0, 0.0]]) @ rotation.T
+    ctrl.set_grasp_references(0.5, estimate, reference, tips, np.array([_X, -_X]) @ rotation.T)
+    wrench = ctrl.wrench_task.target.copy()
+    assert np.linalg.norm(wrench) > 0.1  # gravity on the 16 g cuboid at least
+    ctrl.add_finger(0, rotation @ np.array([0.0, 0.0, 1.0]))
+    np.testing.assert_allclose(ctrl.wrench_task.target, wrench)
+    np.testing.assert_allclose(ctrl.wrench_task.center, estimate.position)
+    np.testing.assert_allclose(ctrl.squeeze_task.center, estimate.position)
+    ct = ctrl.coupling_task
+    np.testing.assert_allclose(ct.center, estimate.position)
+    np.testing.assert_allclose(ct.rotation, rotation)
+    np.testing.assert_allclose(ct.omega, estimate.angular_velocity)
 
 
 def test_add_finger_rejects_bad_fingers_and_changes_nothing(scene):
@@ -148,3 +186,32 @@ def test_level4_cuboid_third_finger_joins_and_turns_it_about_the_hinge_line():
         errors[hold] = np.degrees(result.rotation_error_rad)
         assert isinstance(systems[0], F.TriFingerSystem)
     assert errors[True] < 3.0 and errors[False] > 10.0, errors
+
+
+def test_level4_cuboid_third_finger_joins_without_qp_failures():
+    """L4 goal 59 (training set; the regularisation was found on it): the third finger
+    joins at 7.26 s. With the QP's joined regularisation (1e-4) every tick to 7.6 s is
+    solved and the grasp goes on; with the controller's 1e-6 daqp cycles to its iteration
+    limit from that tick on, and ten such ticks send the system back to Reset (7.27 s)."""
+    from wbc.trifinger.benchmark import goal_set
+    from wbc.trifinger.episode import EpisodeConfig, run_episode
+
+    task = goal_set(4, 60, half_sizes_m=HALF_M)[59]
+    for eps in (Gains().joined_regularization, 1e-6):
+        after_join = []
+
+        def record(t, plant, system, after_join=after_join, eps=eps):
+            if t < 0.0015:
+                system.ctrl.gains = system.ctrl.gains.replace(joined_regularization=eps)
+            if len(system.ctrl.fingers) == 3:
+                after_join.append(system.result.fallback)
+
+        config = EpisodeConfig(object="cuboid", seconds=7.6, stop_when_held=False, record=False)
+        result = run_episode(task, config, on_tick=record)
+        assert any("joins the grasp" in e for e in result.events), result.events
+        failed = [e for e in result.events if "QP fallback" in e]
+        if eps == 1e-4:
+            assert len(after_join) > 300 and not any(after_join), result.events
+            assert not failed and result.history[-1].dst == "goal", result.events
+        else:
+            assert failed and sum(after_join) >= 1, result.events
