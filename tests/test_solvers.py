@@ -6,7 +6,7 @@ import qpsolvers
 from core_models import panda, panda_q
 
 from wbc import InvalidInput, SolverNotFound, WholeBodyController
-from wbc.solvers import ProxsuiteSolver, QpsolversSolver, make_solver
+from wbc.solvers import ProxsuiteSolver, QpSolution, QpsolversSolver, make_solver
 from wbc.tasks import FrameTask, PostureTask
 
 # exact active-set solvers (osqp is first-order, 1e-3 accurate by default)
@@ -186,3 +186,56 @@ def test_set_regularization_changes_the_next_hessian_and_rejects_bad_values_unch
     np.testing.assert_allclose(ctrl.build(q, v).levels[0].H, H1)  # unchanged
     with pytest.raises(InvalidInput, match="regularization must be a finite number > 0"):
         WholeBodyController(robot, regularization=float("inf"))
+
+
+class _AlwaysFails:
+    """A solver that fails every QP (as daqp does when it cycles to its iteration limit)."""
+
+    name = "always_fails"
+
+    def solve(self, H, g, E, e, C, lower, upper):
+        return QpSolution(False, None, "not solved (test)", 0.0)
+
+
+def test_retry_regularization_solves_a_failed_tick_with_the_larger_epsilon_only():
+    robot = panda()
+    ctrl = WholeBodyController(robot, backup_solver=None, rescue_solver=None)
+    ctrl.add_task(PostureTask("posture", robot, kp=10.0))
+    q, v = panda_q(), 0.1 * np.ones(robot.nv)
+    assert ctrl.retry_regularization is None
+    problem = ctrl.build(q, v)
+    ctrl._solvers = [_AlwaysFails()]
+    assert ctrl.solve_problem(problem).fallback  # no retry: the safe torque
+
+    ctrl.set_retry_regularization(1e-2)
+    problem = ctrl.build(q, v)
+    lv = problem.levels[0]
+    H = lv.H.copy()
+    result = ctrl.solve_problem(problem)
+    assert result.found and not result.fallback
+    assert "retry daqp with regularization 0.01: solved" in result.levels[0].status
+    # the solution of the same QP with ε = 1e-2 in place of the tick's 1e-6
+    expected = make_solver("daqp").solve(
+        H + (1e-2 - 1e-6) * np.eye(H.shape[0]),
+        lv.g,
+        problem.E,
+        problem.e,
+        problem.C,
+        problem.lower,
+        problem.upper,
+    )
+    np.testing.assert_allclose(result.x, expected.x, atol=1e-9)
+    unregularized = make_solver("daqp").solve(
+        H, lv.g, problem.E, problem.e, problem.C, problem.lower, problem.upper
+    )
+    assert np.max(np.abs(unregularized.x - result.x)) > 1e-6  # the retry's ε did act
+    np.testing.assert_array_equal(problem.levels[0].H, H)  # the tick's H is left as it was
+
+    for bad in (0.0, -1e-4, float("nan"), float("inf"), "abc"):
+        with pytest.raises(InvalidInput, match="regularization must be a finite number > 0"):
+            ctrl.set_retry_regularization(bad)
+        assert ctrl.retry_regularization == 1e-2  # unchanged
+    ctrl.set_retry_regularization(None)
+    assert ctrl.retry_regularization is None
+    with pytest.raises(InvalidInput, match="regularization must be a finite number > 0"):
+        WholeBodyController(robot, retry_regularization=-1.0)

@@ -59,9 +59,11 @@ def test_add_finger_keeps_the_grasp_and_integrals(scene):
     assert ctrl.contacts[1].min_normal_force == g.min_normal_force_N
 
     assert ctrl.wbc.rescue_solver is None  # rescue_joined is off by default
-    assert ctrl.wbc.regularization == g.joined_regularization != ctrl._regularization
+    # a failed tick is solved again, regularised, while three hold; the ticks' own ε as built
+    assert ctrl.wbc.retry_regularization == g.joined_retry_regularization
+    assert ctrl.wbc.regularization == 1e-6
     ctrl.release()
-    assert ctrl.wbc.regularization == ctrl._regularization == 1e-6  # as built
+    assert ctrl.wbc.retry_regularization is None and ctrl.wbc.regularization == 1e-6
     ctrl.rescue_joined = True
     ctrl.grasp((1, 2), np.array([_X, -_X]))
     ctrl.add_finger(0, np.array([0.0, 0.0, 1.0]))
@@ -189,29 +191,33 @@ def test_level4_cuboid_third_finger_joins_and_turns_it_about_the_hinge_line():
 
 
 def test_level4_cuboid_third_finger_joins_without_qp_failures():
-    """L4 goal 59 (training set; the regularisation was found on it): the third finger
-    joins at 7.26 s. With the QP's joined regularisation (1e-4) every tick to 7.6 s is
-    solved and the grasp goes on; with the controller's 1e-6 daqp cycles to its iteration
-    limit from that tick on, and ten such ticks send the system back to Reset (7.27 s)."""
+    """L4 goal 59 (training set; the retry was found on it): the third finger joins at
+    7.26 s. From that tick on daqp cycles to its iteration limit on the three-contact QP at
+    the controller's ε 1e-6; solved again with the joined retry regularisation (1e-4) every
+    tick to 7.6 s has a solution and the grasp goes on. Without the retry, ten failed ticks
+    in a row send the system back to Reset (7.27 s)."""
     from wbc.trifinger.benchmark import goal_set
     from wbc.trifinger.episode import EpisodeConfig, run_episode
 
     task = goal_set(4, 60, half_sizes_m=HALF_M)[59]
-    for eps in (Gains().joined_regularization, 1e-6):
+    for eps in (Gains().joined_retry_regularization, None):
         after_join = []
+        retried = []
 
-        def record(t, plant, system, after_join=after_join, eps=eps):
+        def record(t, plant, system, after_join=after_join, retried=retried, eps=eps):
             if t < 0.0015:
-                system.ctrl.gains = system.ctrl.gains.replace(joined_regularization=eps)
+                system.ctrl.gains = system.ctrl.gains.replace(joined_retry_regularization=eps)
             if len(system.ctrl.fingers) == 3:
                 after_join.append(system.result.fallback)
+                retried.append("retry daqp" in system.result.levels[0].status)
 
         config = EpisodeConfig(object="cuboid", seconds=7.6, stop_when_held=False, record=False)
         result = run_episode(task, config, on_tick=record)
         assert any("joins the grasp" in e for e in result.events), result.events
         failed = [e for e in result.events if "QP fallback" in e]
-        if eps == 1e-4:
+        if eps is not None:
             assert len(after_join) > 300 and not any(after_join), result.events
-            assert not failed and result.history[-1].dst == "goal", result.events
+            assert any(retried) and not failed, result.events
+            assert result.history[-1].dst == "goal", result.events
         else:
-            assert failed and sum(after_join) >= 1, result.events
+            assert failed and sum(after_join) >= 1 and not any(retried), result.events

@@ -111,6 +111,11 @@ class WholeBodyController:
             dynamics). Pass False to leave them out, or add your own.
         joint_limits: add :class:`JointLimits` from the model's position / velocity limits.
         regularization: ``ε ‖x‖²`` added to every level's cost (keeps H positive definite).
+        retry_regularization: a larger ε tried last, when every solver failed a level: the
+            same QP with ``ε_retry ‖x‖²`` instead, solved by daqp. On a positive definite
+            Hessian of condition ~1e14 the active-set solver can cycle to its iteration limit
+            (the TriFinger cuboid held by three fingers); ε 1e-4 solves it in a few
+            iterations. Only failed ticks see it; ``None`` (default) for no retry.
         cascade_tolerance: how far a lower level may move a higher level's task values.
         fallback_damping: joint damping of the safe fallback command [N·m·s/rad].
     """
@@ -127,6 +132,7 @@ class WholeBodyController:
         torque_limits: bool = True,
         joint_limits: bool = True,
         regularization: float = 1e-6,
+        retry_regularization: float | None = None,
         cascade_tolerance: float = 1e-7,
         fallback_damping: float = 1.0,
     ):
@@ -149,6 +155,9 @@ class WholeBodyController:
         self._rescue: QpSolver | None = None
         self.set_rescue_solver(rescue_solver)
         self.regularization = float(regularization)
+        self._retry: QpSolver | None = None
+        self.retry_regularization: float | None = None
+        self.set_retry_regularization(retry_regularization)
         self.cascade_tolerance = float(cascade_tolerance)
         self.fallback_damping = as_gain(fallback_damping, robot.na, "fallback_damping")
         self.state = RobotState(robot)
@@ -373,6 +382,21 @@ class WholeBodyController:
         self.regularization = eps
         self._reg = eps * np.eye(self._layout.nx)
 
+    def set_retry_regularization(self, regularization: float | None) -> None:
+        """The ``retry_regularization`` (see the class) from the next tick on; ``None`` for
+        no retry.
+
+        Raises:
+            InvalidInput: not ``None`` nor a finite number > 0 (nothing is changed).
+        """
+        if regularization is None:
+            self.retry_regularization = None
+            return
+        eps = _check_regularization(regularization)
+        if self._retry is None:
+            self._retry = make_solver("daqp")
+        self.retry_regularization = eps
+
     def reset_solver(self) -> None:
         """Forget the solvers' warm starts: the next tick solves from scratch (reproducible
         episodes start with it)."""
@@ -462,6 +486,16 @@ class WholeBodyController:
                 failed = sol
                 sol = self._rescue.solve(lv.H, lv.g, problem.E, problem.e, C, lo, up)
                 sol.status = f"{failed.status}; rescue {self._rescue.name}: {sol.status}"
+                sol.solve_time += failed.solve_time
+            if not sol.found and self.retry_regularization is not None and self._retry:
+                failed = sol
+                extra = self.retry_regularization - problem.regularization
+                H = lv.H + extra * np.eye(lv.H.shape[0]) if extra > 0 else lv.H
+                sol = self._retry.solve(H, lv.g, problem.E, problem.e, C, lo, up)
+                sol.status = (
+                    f"{failed.status}; retry {self._retry.name} with regularization "
+                    f"{self.retry_regularization:g}: {sol.status}"
+                )
                 sol.solve_time += failed.solve_time
             total += sol.solve_time
             reports.append(

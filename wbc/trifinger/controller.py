@@ -100,14 +100,18 @@ class Gains:
     #: at L4 goal 9's push point); with the 0.3 N of min_normal_force_N the QP could not
     #: balance the moment and asked for ~100 rad/s² of every joint (goal 25: dropped)
     joined_min_normal_force_N: float = 0.02
-    #: ... and the QP's regularisation ε ‖x‖² while three contacts hold (the controller's is
+    #: ... and, while three contacts hold, a tick the QP fails is solved again with this
+    #: regularisation ε ‖x‖² (the core's ``retry_regularization``; the controller's own is
     #: 1e-6). The three-contact grasp QP's Hessian reaches a condition number of ~2e14: the
     #: light cuboid's coupling rows weigh its contact forces at ~2e9 (1 mN of force is
-    #: metres per second squared of fingertip acceleration), and daqp cycles to its
-    #: iteration limit on it (L4 goal 59 as its third finger joined: 10000 iterations,
-    #: no solution, ten such ticks and a Reset). With 1e-4 it solves in 6 iterations; the
-    #: solution has less joint acceleration (its cost: 1e-4 per (rad/s²)²) than the exact one
-    joined_regularization: float = 1e-4
+    #: metres per second squared of fingertip acceleration), and daqp can cycle to its
+    #: iteration limit on it (L4 goal 59 as its third finger joined: 10000 iterations, no
+    #: solution, ten such ticks and a Reset); with 1e-4 it solves in 6 iterations. Only on
+    #: failed ticks: as the regularisation of every tick while three hold, 1e-4 made the
+    #: small orientation moments cost too much joint acceleration (1e-4 per (rad/s²)²):
+    #: on L4 goals 0-19 mean 0.0618 -> 0.0727 (goal 0 held 28 deg off, 0.0000 -> 0.079;
+    #: goal 4 0.043 -> 0.167)
+    joined_retry_regularization: float | None = 1e-4
     min_normal_force_N: float = 0.3
     max_normal_force_N: float = 6.0
     squeeze_force_N: float = 1.5
@@ -360,7 +364,6 @@ class TriFingerController:
             rescue_solver="daqp" if rescue else None,
         )
         self.solver = solver
-        self._regularization = self.wbc.regularization  # restored by every release()
         self._rescue = "daqp" if rescue else None  # the rescue of every new grasp
         #: a finger joined by :meth:`add_finger` turns the Jacobi-scaled daqp rescue on until
         #: the next :meth:`release` (default off). The three-contact cuboid grasp QP reaches a
@@ -433,9 +436,9 @@ class TriFingerController:
 
     def release(self) -> None:
         """Remove every contact and force task (free fingertip motion); the rescue solver as
-        built (``rescue``)."""
+        built (``rescue``), no regularised retry."""
         self.wbc.set_rescue_solver(self._rescue)
-        self.wbc.set_regularization(self._regularization)
+        self.wbc.set_retry_regularization(None)
         for task in self._force_tasks:
             self.wbc.remove_task(task.name)
         self._force_tasks = []
@@ -488,8 +491,8 @@ class TriFingerController:
         """Add ``finger``'s contact (outward face normal (3,), world) to the grasp now on,
         keeping the others' normals, the error integrals and the coupling; the orientation
         integral takes ``gains.joined_rotation_ki`` and its bound, the new contact's minimum
-        normal force is ``gains.joined_min_normal_force_N`` and the QP's regularisation
-        ``gains.joined_regularization`` (until the next grasp or release).
+        normal force is ``gains.joined_min_normal_force_N`` and a failed QP is solved again
+        with ``gains.joined_retry_regularization`` (until the next grasp or release).
 
         Raises:
             InvalidInput: no grasp is on, or ``finger`` is not 0, 1 or 2, or already in it.
@@ -526,7 +529,7 @@ class TriFingerController:
         if self.rescue_joined:
             self.wbc.set_rescue_solver("daqp")
         self.contacts[finger].min_normal_force = g.joined_min_normal_force_N
-        self.wbc.set_regularization(g.joined_regularization)
+        self.wbc.set_retry_regularization(g.joined_retry_regularization)
         self.rotation_ki = g.joined_rotation_ki
         self.rotation_integral.limit = as_limit(
             g.joined_rotation_integral_limit_rads, 3, "joined_rotation_integral_limit_rads"
