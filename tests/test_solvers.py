@@ -239,3 +239,26 @@ def test_retry_regularization_solves_a_failed_tick_with_the_larger_epsilon_only(
     assert ctrl.retry_regularization is None
     with pytest.raises(InvalidInput, match="regularization must be a finite number > 0"):
         WholeBodyController(robot, retry_regularization=-1.0)
+
+
+def test_solver_options_reach_the_main_solver_and_bad_ones_are_named():
+    robot = panda()
+    ctrl = WholeBodyController(robot, solver="daqp", solver_options={"iter_limit": 200})
+    ctrl.add_task(PostureTask("posture", robot, kp=10.0))
+    assert ctrl.solve(panda_q(), np.zeros(robot.nv)).found
+    assert ctrl.solver_options == {"iter_limit": 200}
+    assert all(s.options == {"iter_limit": 200} for s in ctrl._solvers)
+    ctrl.reset_solver()
+    assert all(s.options == {"iter_limit": 200} for s in ctrl._solvers)
+    # the limit acts: one iteration is too few for a QP with constraints to activate
+    rng = np.random.default_rng(3)
+    H, g, E, e, C, lo, up = random_qp(rng)
+    assert make_solver("daqp").solve(H, g, E, e, C, lo, up).found
+    assert not make_solver("daqp", iter_limit=1).solve(H, g, E, e, C, lo, up).found
+    for name, bad, match in (
+        ("daqp", {"no_such_option": 1}, "are not options of 'daqp'"),
+        ("proxsuite", {"no_such_option": 1}, "are not options of 'proxsuite'"),
+        ("daqp", [("iter_limit", 200)], "solver_options must be a mapping"),
+    ):
+        with pytest.raises(InvalidInput, match=match):
+            WholeBodyController(robot, solver=name, solver_options=bad)

@@ -59,15 +59,19 @@ def test_add_finger_keeps_the_grasp_and_integrals(scene):
     assert ctrl.contacts[1].min_normal_force == g.min_normal_force_N
 
     assert ctrl.wbc.rescue_solver is None  # rescue_joined is off by default
-    # a failed tick is solved again, regularised, while three hold; the ticks' own ε as built
-    assert ctrl.wbc.retry_regularization == g.joined_retry_regularization
+    # no regularised retry by default; the ticks' own ε as built
+    assert g.joined_retry_regularization is None and ctrl.wbc.retry_regularization is None
     assert ctrl.wbc.regularization == 1e-6
-    ctrl.release()
-    assert ctrl.wbc.retry_regularization is None and ctrl.wbc.regularization == 1e-6
     ctrl.rescue_joined = True
+    ctrl.gains = g.replace(joined_retry_regularization=1e-4)
     ctrl.grasp((1, 2), np.array([_X, -_X]))
+    assert ctrl.wbc.retry_regularization is None  # only once three hold
     ctrl.add_finger(0, np.array([0.0, 0.0, 1.0]))
-    assert ctrl.wbc.rescue_solver == "daqp"
+    assert ctrl.wbc.rescue_solver == "daqp" and ctrl.wbc.retry_regularization == 1e-4
+    ctrl.release()
+    assert ctrl.wbc.rescue_solver is None and ctrl.wbc.retry_regularization is None
+    assert ctrl.wbc.regularization == 1e-6
+    ctrl.gains = g
 
     # a new grasp starts from zero
     ctrl.grasp((0, 1), np.array([_X, -_X]))
@@ -192,15 +196,16 @@ def test_level4_cuboid_third_finger_joins_and_turns_it_about_the_hinge_line():
 
 def test_level4_cuboid_third_finger_joins_without_qp_failures():
     """L4 goal 59 (training set; the retry was found on it): the third finger joins at
-    7.26 s. From that tick on daqp cycles to its iteration limit on the three-contact QP at
-    the controller's ε 1e-6; solved again with the joined retry regularisation (1e-4) every
-    tick to 7.6 s has a solution and the grasp goes on. Without the retry, ten failed ticks
-    in a row send the system back to Reset (7.27 s)."""
+    7.26 s. From that tick on daqp cycles (fails) on the three-contact QP at the
+    controller's ε 1e-6; solved again with a joined retry regularisation of 1e-4 every
+    tick to 7.6 s has a solution and the grasp goes on. Without the retry (the default:
+    measured worse on the 60 goals), ten failed ticks in a row send the system back to
+    Reset (7.27 s)."""
     from wbc.trifinger.benchmark import goal_set
     from wbc.trifinger.episode import EpisodeConfig, run_episode
 
     task = goal_set(4, 60, half_sizes_m=HALF_M)[59]
-    for eps in (Gains().joined_retry_regularization, None):
+    for eps in (1e-4, None):
         after_join = []
         retried = []
 

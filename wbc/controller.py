@@ -19,8 +19,9 @@ only writes into them.
 from __future__ import annotations
 
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, cast
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 import pinocchio as pin
@@ -90,6 +91,23 @@ def _check_regularization(value) -> float:
     return eps
 
 
+def _checked_solver_options(solver: str, options: Mapping[str, Any] | None) -> dict:
+    """``options`` of ``solver`` as a dict, tried on a one-variable QP; else
+    :class:`InvalidInput` (an unknown solver name raises from :func:`make_solver`)."""
+    if options is None:
+        make_solver(solver)  # fail now on an unknown name
+        return {}
+    if not isinstance(options, Mapping):
+        raise InvalidInput(f"solver_options must be a mapping of names to values, got {options!r}")
+    opts = dict(options)
+    one, none = np.ones((1, 1)), np.zeros((0, 1))
+    try:
+        make_solver(solver, **opts).solve(one, -one[0], none, np.zeros(0), none, np.zeros(0), np.zeros(0))
+    except (TypeError, ValueError) as err:
+        raise InvalidInput(f"solver_options {opts!r} are not options of {solver!r}: {err}") from err
+    return opts
+
+
 class WholeBodyController:
     """Tasks, contacts and constraints of one robot, solved as a QP each tick.
 
@@ -98,6 +116,9 @@ class WholeBodyController:
         formulation: :class:`Formulation` (inverse dynamics by default).
         dt: control period [s] (joint-limit bounds and velocity IK use it).
         solver: ``"proxsuite"`` (default, persistent and warm-started) or a qpsolvers name.
+        solver_options: keyword options of the main solver (``make_solver``), e.g.
+            ``{"iter_limit": 200}`` for daqp (its default, 10000, lets a cycling solve take
+            ~50 ms before it fails). Checked on a small QP when built.
         backup_solver: a qpsolvers name tried on the same problem when the main solver fails
             (default ``"daqp"``, an active-set solver that is exact where the proximal one
             stalls); ``None`` for none. The result's level status says when it was used.
@@ -127,6 +148,7 @@ class WholeBodyController:
         formulation: Formulation = Formulation.INVERSE_DYNAMICS,
         dt: float = 1e-3,
         solver: str = "proxsuite",
+        solver_options: Mapping[str, Any] | None = None,
         backup_solver: str | None = "daqp",
         rescue_solver: str | None = "daqp",
         torque_limits: bool = True,
@@ -150,7 +172,7 @@ class WholeBodyController:
         self.formulation = formulation
         self.dt = float(dt)
         self.solver_name = solver
-        make_solver(solver)  # fail now on an unknown name
+        self.solver_options = _checked_solver_options(solver, solver_options)
         self._backup = None if backup_solver is None else make_solver(backup_solver)
         self._rescue: QpSolver | None = None
         self.set_rescue_solver(rescue_solver)
@@ -350,7 +372,7 @@ class WholeBodyController:
                 r += contact.dim
         self._layout = layout
         self._ctx = TickContext(self.state, layout, self.dt, self._Jc, self._dJc)
-        self._solvers = [make_solver(self.solver_name) for _ in self._levels]
+        self._solvers = [make_solver(self.solver_name, **self.solver_options) for _ in self._levels]
         self._reg = self.regularization * np.eye(nx)
 
     def set_rescue_solver(self, name: str | None) -> None:
@@ -400,7 +422,7 @@ class WholeBodyController:
     def reset_solver(self) -> None:
         """Forget the solvers' warm starts: the next tick solves from scratch (reproducible
         episodes start with it)."""
-        self._solvers = [make_solver(self.solver_name) for _ in self._levels]
+        self._solvers = [make_solver(self.solver_name, **self.solver_options) for _ in self._levels]
 
     # ------------------------------------------------------------------ the tick
     def build(self, q: np.ndarray, v: np.ndarray, t: float = 0.0) -> QpProblem:

@@ -58,6 +58,8 @@ __all__ = [
 GRAVITY_MPS2 = 9.81
 #: lever arm [m] that scales the moment rows of the wrench task to force units
 MOMENT_ARM_M = 0.03
+#: daqp's iteration limit as the grasp QP's main solver (see :class:`TriFingerController`)
+DAQP_ITER_LIMIT = 200
 
 
 class GraspMode(Enum):
@@ -102,16 +104,18 @@ class Gains:
     joined_min_normal_force_N: float = 0.02
     #: ... and, while three contacts hold, a tick the QP fails is solved again with this
     #: regularisation ε ‖x‖² (the core's ``retry_regularization``; the controller's own is
-    #: 1e-6). The three-contact grasp QP's Hessian reaches a condition number of ~2e14: the
-    #: light cuboid's coupling rows weigh its contact forces at ~2e9 (1 mN of force is
-    #: metres per second squared of fingertip acceleration), and daqp can cycle to its
-    #: iteration limit on it (L4 goal 59 as its third finger joined: 10000 iterations, no
-    #: solution, ten such ticks and a Reset); with 1e-4 it solves in 6 iterations. Only on
-    #: failed ticks: as the regularisation of every tick while three hold, 1e-4 made the
-    #: small orientation moments cost too much joint acceleration (1e-4 per (rad/s²)²):
-    #: on L4 goals 0-19 mean 0.0618 -> 0.0727 (goal 0 held 28 deg off, 0.0000 -> 0.079;
-    #: goal 4 0.043 -> 0.167)
-    joined_retry_regularization: float | None = 1e-4
+    #: 1e-6), or not (None, the default). The three-contact grasp QP's Hessian reaches a
+    #: condition number of ~2e14: the light cuboid's coupling rows weigh its contact forces
+    #: at ~2e9 (1 mN of force is metres per second squared of fingertip acceleration), and
+    #: daqp can cycle to its iteration limit on it (L4 goal 59 as its third finger joined:
+    #: no solution, ten such ticks and a Reset); with 1e-4 it solves in 6 iterations. But
+    #: on goal 59 every tick after the join then failed and was solved again (7.3-15 s),
+    #: and the grasp it kept ended worse than the Reset did (0.0135 -> 0.0622); on the 60
+    #: goals (with the join's carry-over fix) 0.0670 / 0.1870 / 0.1757 against v7's 0.0611 /
+    #: 0.1803 / 0.1717. As the regularisation of every tick while three hold, 1e-4 made the
+    #: small orientation moments cost too much joint acceleration (1e-4 per (rad/s²)²): on
+    #: goals 0-19 0.0727 (goal 0 held 28 deg off, 0.0000 -> 0.079; goal 4 0.043 -> 0.167)
+    joined_retry_regularization: float | None = None
     min_normal_force_N: float = 0.3
     max_normal_force_N: float = 6.0
     squeeze_force_N: float = 1.5
@@ -346,6 +350,10 @@ class TriFingerController:
             solver = "daqp" if is_elongated(half) else "proxsuite"
         # the backup solver behind the main one; daqp (the cuboid) has none (see ``solver``)
         backup = {"daqp": None, "proxsuite": "daqp"}.get(solver, "proxqp")
+        # daqp solves the grasp QPs in at most 8 iterations (L4 cuboid goals 45 / 50 / 59,
+        # ~28,000 ticks); on a QP it cannot solve it cycles to its default limit of 10000,
+        # ~30-50 ms a tick. DAQP_ITER_LIMIT fails those ticks in ~1 ms, the same outcome
+        options = {"iter_limit": DAQP_ITER_LIMIT} if solver == "daqp" else None
         # torque limits: model effort limits. The safe fallback torque keeps the core's joint
         # damping (1.0 N·m·s/rad), which is unstable on the fingers: applied from the last
         # velocity over a 1 ms tick it reverses a joint, growing, when b·dt/I > 2, and the
@@ -360,6 +368,7 @@ class TriFingerController:
             self.robot,
             dt=dt,
             solver=solver,
+            solver_options=options,
             backup_solver=backup,
             rescue_solver="daqp" if rescue else None,
         )
