@@ -102,7 +102,9 @@ def _checked_solver_options(solver: str, options: Mapping[str, Any] | None) -> d
     opts = dict(options)
     one, none = np.ones((1, 1)), np.zeros((0, 1))
     try:
-        make_solver(solver, **opts).solve(one, -one[0], none, np.zeros(0), none, np.zeros(0), np.zeros(0))
+        make_solver(solver, **opts).solve(
+            one, -one[0], none, np.zeros(0), none, np.zeros(0), np.zeros(0)
+        )
     except (TypeError, ValueError) as err:
         raise InvalidInput(f"solver_options {opts!r} are not options of {solver!r}: {err}") from err
     return opts
