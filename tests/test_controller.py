@@ -141,7 +141,7 @@ def test_velocity_ik_converges_and_respects_joint_limits():
 def test_constructor_validation():
     with pytest.raises(InvalidInput, match="dt must be > 0"):
         WholeBodyController(panda(), dt=0.0)
-    with pytest.raises(InvalidInput, match="regularization must be > 0"):
+    with pytest.raises(InvalidInput, match="regularization must be a finite number > 0, got -1.0"):
         WholeBodyController(panda(), regularization=-1.0)
 
 
