@@ -124,7 +124,7 @@ class WholeBodyController:
         backup_solver: a qpsolvers name tried on the same problem when the main solver fails
             (default ``"daqp"``, an active-set solver that is exact where the proximal one
             stalls); ``None`` for none. The result's level status says when it was used.
-        rescue_solver: a qpsolvers name tried last, when the main and the backup solver both
+        rescue_solver: a qpsolvers name tried third, when the main and the backup solver both
             fail, on the problem with its variables scaled to a unit Hessian diagonal
             (``jacobi_scaling`` of :class:`~wbc.solvers.QpsolversSolver`): a feasible QP whose
             condition number is past what the others handle (the TriFinger cuboid grasp,
@@ -505,7 +505,7 @@ class WholeBodyController:
                 sol.solve_time += first.solve_time
             if not sol.found and self._rescue is not None:
                 # ill-conditioned (not infeasible) problems: the same QP with its variables
-                # scaled to a unit Hessian diagonal (tried last: ticks the others solve are
+                # scaled to a unit Hessian diagonal (tried after them: ticks the others solve are
                 # unchanged)
                 failed = sol
                 sol = self._rescue.solve(lv.H, lv.g, problem.E, problem.e, C, lo, up)
