@@ -350,9 +350,10 @@ class TriFingerController:
             solver = "daqp" if is_elongated(half) else "proxsuite"
         # the backup solver behind the main one; daqp (the cuboid) has none (see ``solver``)
         backup = {"daqp": None, "proxsuite": "daqp"}.get(solver, "proxqp")
-        # daqp solves the grasp QPs in at most 8 iterations (L4 cuboid goals 45 / 50 / 59,
-        # ~28,000 ticks); on a QP it cannot solve it cycles to its default limit of 10000,
-        # ~30-50 ms a tick. DAQP_ITER_LIMIT fails those ticks in ~1 ms, the same outcome
+        # daqp solves the grasp QPs in at most 10 iterations (L4 cuboid goals 45 / 49 / 50 /
+        # 59, ~35,000 ticks); on a QP it cannot solve it cycles to its default limit of 10000,
+        # ~30-50 ms a tick. DAQP_ITER_LIMIT fails those ticks in ~1 ms (goals 4 and 50: the
+        # same events with the limit at 10000)
         options = {"iter_limit": DAQP_ITER_LIMIT} if solver == "daqp" else None
         # torque limits: model effort limits. The safe fallback torque keeps the core's joint
         # damping (1.0 N·m·s/rad), which is unstable on the fingers: applied from the last
