@@ -351,7 +351,7 @@ class TriFingerController:
         # the backup solver behind the main one; daqp (the cuboid) has none (see ``solver``)
         backup = {"daqp": None, "proxsuite": "daqp"}.get(solver, "proxqp")
         # daqp solves the grasp QPs in at most 10 iterations (L4 cuboid goals 45 / 49 / 50 /
-        # 59, ~35,000 ticks); on a QP it cannot solve it cycles to its default limit of 10000,
+        # 59, ~44,000 solves); on a QP it cannot solve it cycles to its default limit of 10000,
         # ~30-50 ms a tick. DAQP_ITER_LIMIT fails those ticks in ~1 ms (goals 4 and 50: the
         # same events with the limit at 10000)
         options = {"iter_limit": DAQP_ITER_LIMIT} if solver == "daqp" else None
