@@ -250,6 +250,11 @@ def test_solver_options_reach_the_main_solver_and_bad_ones_are_named():
     assert all(s.options == {"iter_limit": 200} for s in ctrl._solvers)
     ctrl.reset_solver()
     assert all(s.options == {"iter_limit": 200} for s in ctrl._solvers)
+    # the regularised retry (daqp) takes the main daqp's options; behind proxsuite it has none
+    ctrl.set_retry_regularization(1e-4)
+    assert ctrl._retry is not None and ctrl._retry.options == {"iter_limit": 200}
+    other = WholeBodyController(robot, retry_regularization=1e-4)
+    assert other._retry is not None and other._retry.options == {}
     # the limit acts: one iteration is too few for a QP with constraints to activate
     rng = np.random.default_rng(3)
     H, g, E, e, C, lo, up = random_qp(rng)

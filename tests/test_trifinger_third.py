@@ -40,6 +40,7 @@ def test_add_finger_keeps_the_grasp_and_integrals(scene):
     rescue solver, until the next release."""
     ctrl = _held(scene)
     assert ctrl.wbc.rescue_solver is None
+    assert ctrl.wbc.retry_regularization is None  # two hold: no retry
     integral = ctrl.object_pid._integral.value
     assert np.all(integral > 0.0)
     ctrl.add_finger(0, np.array([0.0, 0.0, 1.0]))
@@ -59,18 +60,25 @@ def test_add_finger_keeps_the_grasp_and_integrals(scene):
     assert ctrl.contacts[1].min_normal_force == g.min_normal_force_N
 
     assert ctrl.wbc.rescue_solver is None  # rescue_joined is off by default
-    # no regularised retry by default; the ticks' own ε as built
-    assert g.joined_retry_regularization is None and ctrl.wbc.retry_regularization is None
+    # the regularised retry is on once three hold (default 1e-4); the ticks' own ε as built
+    assert g.joined_retry_regularization == 1e-4
+    assert ctrl.wbc.retry_regularization == g.joined_retry_regularization
     assert ctrl.wbc.regularization == 1e-6
+    ctrl.release()
+    assert ctrl.wbc.retry_regularization is None  # released: no retry
     ctrl.rescue_joined = True
-    ctrl.gains = g.replace(joined_retry_regularization=1e-4)
+    ctrl.gains = g.replace(joined_retry_regularization=3e-4)
     ctrl.grasp((1, 2), np.array([_X, -_X]))
     assert ctrl.wbc.retry_regularization is None  # only once three hold
     ctrl.add_finger(0, np.array([0.0, 0.0, 1.0]))
-    assert ctrl.wbc.rescue_solver == "daqp" and ctrl.wbc.retry_regularization == 1e-4
+    assert ctrl.wbc.rescue_solver == "daqp" and ctrl.wbc.retry_regularization == 3e-4
     ctrl.release()
     assert ctrl.wbc.rescue_solver is None and ctrl.wbc.retry_regularization is None
     assert ctrl.wbc.regularization == 1e-6
+    ctrl.gains = g.replace(joined_retry_regularization=None)
+    ctrl.grasp((1, 2), np.array([_X, -_X]))
+    ctrl.add_finger(0, np.array([0.0, 0.0, 1.0]))
+    assert ctrl.wbc.retry_regularization is None  # switched off
     ctrl.gains = g
 
     # a new grasp starts from zero
@@ -198,9 +206,8 @@ def test_level4_cuboid_third_finger_joins_without_qp_failures():
     """L4 goal 59 (training set; the retry was found on it): the third finger joins at
     7.26 s. From that tick on daqp cycles (fails) on the three-contact QP at the
     controller's ε 1e-6; solved again with a joined retry regularisation of 1e-4 every
-    tick to 7.6 s has a solution and the grasp goes on. Without the retry (the default:
-    measured worse on the 60 goals), ten failed ticks in a row send the system back to
-    Reset (7.27 s)."""
+    tick to 7.6 s has a solution and the grasp goes on (the default, 1e-4). Without the
+    retry, ten failed ticks in a row send the system back to Reset (7.27 s)."""
     from wbc.trifinger.benchmark import goal_set
     from wbc.trifinger.episode import EpisodeConfig, run_episode
 

@@ -138,7 +138,8 @@ class WholeBodyController:
             same QP with ``ε_retry ‖x‖²`` instead, solved by daqp. On a positive definite
             Hessian of condition ~1e14 the active-set solver can cycle to its iteration limit
             (the TriFinger cuboid held by three fingers); ε 1e-4 solves it in a few
-            iterations. Only failed ticks see it; ``None`` (default) for no retry.
+            iterations. Only failed ticks see it; ``None`` (default) for no retry. With daqp
+            as the main solver the retry takes its ``solver_options`` too.
         cascade_tolerance: how far a lower level may move a higher level's task values.
         fallback_damping: joint damping of the safe fallback command [N·m·s/rad].
     """
@@ -418,7 +419,9 @@ class WholeBodyController:
             return
         eps = _check_regularization(regularization)
         if self._retry is None:
-            self._retry = make_solver("daqp")
+            # daqp as the main solver: its options (an iteration limit) hold for the retry too
+            options = self.solver_options if self.solver_name == "daqp" else {}
+            self._retry = make_solver("daqp", **options)
         self.retry_regularization = eps
 
     def reset_solver(self) -> None:

@@ -59,7 +59,7 @@ GRAVITY_MPS2 = 9.81
 #: lever arm [m] that scales the moment rows of the wrench task to force units
 MOMENT_ARM_M = 0.03
 #: daqp's iteration limit as the grasp QP's main solver (see :class:`TriFingerController`)
-DAQP_ITER_LIMIT = 200
+DAQP_ITER_LIMIT = 50
 
 
 class GraspMode(Enum):
@@ -104,18 +104,22 @@ class Gains:
     joined_min_normal_force_N: float = 0.02
     #: ... and, while three contacts hold, a tick the QP fails is solved again with this
     #: regularisation ε ‖x‖² (the core's ``retry_regularization``; the controller's own is
-    #: 1e-6), or not (None, the default). The three-contact grasp QP's Hessian reaches a
-    #: condition number of ~2e14: the light cuboid's coupling rows weigh its contact forces
-    #: at ~2e9 (1 mN of force is metres per second squared of fingertip acceleration), and
-    #: daqp can cycle to its iteration limit on it (L4 goal 59 as its third finger joined:
-    #: no solution, ten such ticks and a Reset); with 1e-4 it solves in 6 iterations. But
-    #: on goal 59 every tick after the join then failed and was solved again (7.3-15 s),
-    #: and the grasp it kept ended worse than the Reset did (0.0135 -> 0.0622); on the 60
-    #: goals (with the join's carry-over fix) 0.0670 / 0.1870 / 0.1757 against v7's 0.0611 /
-    #: 0.1803 / 0.1717. As the regularisation of every tick while three hold, 1e-4 made the
-    #: small orientation moments cost too much joint acceleration (1e-4 per (rad/s²)²): on
-    #: goals 0-19 0.0727 (goal 0 held 28 deg off, 0.0000 -> 0.079; goal 4 0.043 -> 0.167)
-    joined_retry_regularization: float | None = None
+    #: 1e-6), or not (None). The three-contact grasp QP's Hessian reaches a condition number
+    #: of ~2e14: the light cuboid's coupling rows weigh its contact forces at ~2e9 (1 mN of
+    #: force is metres per second squared of fingertip acceleration), and daqp can cycle to
+    #: its iteration limit on it (L4 goal 59 as its third finger joined: no solution, ten
+    #: such ticks and a Reset); with 1e-4 it solves in 6 iterations. On the 60 L4 goals
+    #: (evaluation / held-out / training), daqp's limit at 200, 0.0670 / 0.1870 / 0.1757 with
+    #: 1e-4, 0.0778 / 0.2060 / 0.1791 without (goals 4 / 39 / 49 0.360 / 0.525 / 0.173 ->
+    #: 0.124 / 0.166 / 0.012; 14 / 47 / 59 0.325 / 0.400 / 0.014 -> 0.347 / 0.445 / 0.062: on
+    #: goal 59 every tick after the join fails and is solved again, and the grasp it keeps
+    #: ends worse than the Reset did); at DAQP_ITER_LIMIT 50 0.0670 / 0.1947 / 0.1764. The
+    #: exact solution of the same QP (the Jacobi-scaled rescue,
+    #: ``TriFingerController.rescue_joined``, the retry off) did worse: 0.0754 / 0.2349 on
+    #: goals 0-39. As the regularisation of every tick while three hold, 1e-4 made the small
+    #: orientation moments cost too much joint acceleration (1e-4 per (rad/s²)²): on goals
+    #: 0-19 0.0727 (goal 0 held 28 deg off, 0.0000 -> 0.079; goal 4 0.043 -> 0.167)
+    joined_retry_regularization: float | None = 1e-4
     min_normal_force_N: float = 0.3
     max_normal_force_N: float = 6.0
     squeeze_force_N: float = 1.5
@@ -350,10 +354,16 @@ class TriFingerController:
             solver = "daqp" if is_elongated(half) else "proxsuite"
         # the backup solver behind the main one; daqp (the cuboid) has none (see ``solver``)
         backup = {"daqp": None, "proxsuite": "daqp"}.get(solver, "proxqp")
-        # daqp solves the grasp QPs in at most 10 iterations (L4 cuboid goals 45 / 49 / 50 /
+        # daqp solved the grasp QPs in at most 10 iterations (L4 cuboid goals 45 / 49 / 50 /
         # 59, ~44,000 solves); on a QP it cannot solve it cycles to its default limit of 10000,
-        # ~30-50 ms a tick. DAQP_ITER_LIMIT fails those ticks in ~1 ms (goals 4 and 50: the
-        # same events with the limit at 10000)
+        # ~30-50 ms a tick. DAQP_ITER_LIMIT (50) fails those ticks in ~0.3 ms, and bounds the
+        # regularised retry that follows them while three fingers hold (the core gives the
+        # retry the main daqp's options). On goal 59, whose every tick after the join is
+        # retried, those ticks' solves took 0.43 ms median and 0.72 ms p99 at 50, 1.04 /
+        # 1.69 ms at 200 (the retry at 10000); with the retry at 10000 one goal-49 retry
+        # cycled for 46 ms. The limit is not quite neutral: 50 against 200 (the retry at
+        # 10000) changed two of the 60 L4 goals, held-out 39 0.166 -> 0.319 (a failure 42 ms
+        # earlier after its join) and training 47 0.445 -> 0.459
         options = {"iter_limit": DAQP_ITER_LIMIT} if solver == "daqp" else None
         # torque limits: model effort limits. The safe fallback torque keeps the core's joint
         # damping (1.0 N·m·s/rad), which is unstable on the fingers: applied from the last
@@ -381,7 +391,11 @@ class TriFingerController:
         #: fails and the rescue solves; but as with the rescue on everywhere (see
         #: ``rescue``), carrying on with those solutions did worse than the safe torque and
         #: the Reset: on L4 cuboid goals 0-39 0.0915 / 0.2042 with it, 0.0611 / 0.1803
-        #: without (goals 4 / 25 / 30 0.043 / 0.052 / 0.067 -> 0.637 / 0.363 / 0.185)
+        #: without (goals 4 / 25 / 30 0.043 / 0.052 / 0.067 -> 0.637 / 0.363 / 0.185).
+        #: Measured again once the join's tasks started from the tick's references (the
+        #: join tick's QP had been ~3e18 before): 0.0754 / 0.2349 with it and the retry off,
+        #: 0.0778 / 0.2060 with neither, 0.0670 / 0.1870 with the regularised retry
+        #: (``Gains.joined_retry_regularization``, the default)
         self.rescue_joined = False
         g = self.gains
         self.tip_tasks = [
