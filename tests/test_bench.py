@@ -137,3 +137,38 @@ def test_environment_records_the_versions_that_set_the_numbers():
     for key in ("wbc", "commit", "python", "numpy", "proxsuite", "daqp", "qpsolvers", "date"):
         assert isinstance(env[key], str) and env[key], key
     assert env["daqp"] != "unknown"  # a dependency: always installed
+
+
+def _cuboid_retry_script():
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "bench_cuboid_retry.py"
+    spec = importlib.util.spec_from_file_location("bench_cuboid_retry", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_cuboid_retry_benchmark_counts_every_tick_once_and_rejects_bad_input():
+    script = _cuboid_retry_script()
+    for kwargs, match in (
+        ({"goal": 60, "seconds": 1.0}, "goal must be in"),
+        ({"goal": -1, "seconds": 1.0}, "goal must be in"),
+        ({"goal": 59, "seconds": 0.0}, "seconds must be"),
+        ({"goal": 59, "seconds": float("nan")}, "seconds must be"),
+        ({"goal": 59, "seconds": 1.0, "iter_limit": 0}, "iter_limit must be"),
+        ({"goal": 59, "seconds": 1.0, "iter_limit": 2.5}, "iter_limit must be"),
+    ):
+        with pytest.raises(InvalidInput, match=match):
+            script.run(**kwargs)
+    out = script.run(59, 0.3)  # before any third finger joins: no retry, no failure
+    assert out["solved"]["ticks"] == 300
+    assert out["retried"]["ticks"] == 0 and out["failed"]["ticks"] == 0
+    s = out["solved"]
+    assert 0.0 < s["median_ms"] <= s["p99_ms"] <= s["max_ms"]
+    assert out["daqp_iter_limit"] == 50
+    from wbc.trifinger import controller
+
+    assert script.run(59, 0.01, iter_limit=7)["daqp_iter_limit"] == 7
+    assert controller.DAQP_ITER_LIMIT == 50  # put back after the run
