@@ -26,9 +26,8 @@ import numpy as np
 from wbc.errors import InvalidInput
 from wbc.trifinger import controller as trifinger_controller
 from wbc.trifinger.benchmark import goal_set
-from wbc.trifinger.episode import EpisodeConfig, run_episode
+from wbc.trifinger.episode import EpisodeConfig, make_scene, run_episode
 
-CUBOID_HALF_SIZES_M = np.array([0.01, 0.04, 0.01])
 GOALS = 60  # the level-4 cuboid goal set of the benchmark tables
 
 
@@ -77,7 +76,8 @@ def _run(goal: int, seconds: float) -> dict:
         else:
             groups["solved"].append(level.solve_time)
 
-    task = goal_set(4, GOALS, half_sizes_m=CUBOID_HALF_SIZES_M)[goal]
+    half = 0.5 * np.array(make_scene("cuboid").params["cuboid_size_m"])  # as the example
+    task = goal_set(4, GOALS, half_sizes_m=half)[goal]
     config = EpisodeConfig(object="cuboid", seconds=seconds, stop_when_held=False, record=False)
     episode = run_episode(task, config, on_tick=on_tick)
     return {

@@ -359,9 +359,9 @@ class TriFingerController:
         # ~30-50 ms a tick. DAQP_ITER_LIMIT (50) fails those ticks in ~0.3 ms, and bounds the
         # regularised retry that follows them while three fingers hold (the core gives the
         # retry the main daqp's options). On goal 59, whose every tick after the join is
-        # retried, those ticks' solves took 0.43 ms median and 0.72 ms p99 at 50, 1.04 /
-        # 1.69 ms at 200 (the retry at 10000); with the retry at 10000 one goal-49 retry
-        # cycled for 46 ms. The limit is not quite neutral: 50 against 200 (the retry at
+        # retried, those ticks' solves take 0.48 ms median and 0.76 ms p99 at 50, 1.05 /
+        # 1.77 ms at 200 (benchmarks/bench_cuboid_retry.py); with the retry at 10000 one
+        # goal-49 retry cycled for 46 ms. The limit is not quite neutral: 50 against 200 (the retry at
         # 10000) changed two of the 60 L4 goals, held-out 39 0.166 -> 0.319 (a failure 42 ms
         # earlier after its join) and training 47 0.445 -> 0.459
         options = {"iter_limit": DAQP_ITER_LIMIT} if solver == "daqp" else None
