@@ -205,7 +205,8 @@ def test_retry_regularization_solves_a_failed_tick_with_the_larger_epsilon_only(
     assert ctrl.retry_regularization is None
     problem = ctrl.build(q, v)
     ctrl._solvers = [_AlwaysFails()]
-    assert ctrl.solve_problem(problem).fallback  # no retry: the safe torque
+    failed = ctrl.solve_problem(problem)
+    assert failed.fallback and not failed.retried  # no retry: the safe torque
 
     ctrl.set_retry_regularization(1e-2)
     problem = ctrl.build(q, v)
@@ -213,6 +214,7 @@ def test_retry_regularization_solves_a_failed_tick_with_the_larger_epsilon_only(
     H = lv.H.copy()
     result = ctrl.solve_problem(problem)
     assert result.found and not result.fallback
+    assert result.retried and result.levels[0].retried
     assert "retry daqp with regularization 0.01: solved" in result.levels[0].status
     # the solution of the same QP with ε = 1e-2 in place of the tick's 1e-6
     expected = make_solver("daqp").solve(
@@ -230,6 +232,14 @@ def test_retry_regularization_solves_a_failed_tick_with_the_larger_epsilon_only(
     )
     assert np.max(np.abs(unregularized.x - result.x)) > 1e-6  # the retry's ε did act
     np.testing.assert_array_equal(problem.levels[0].H, H)  # the tick's H is left as it was
+    # a retry that fails too: the safe torque, the level marked as retried, the tick not
+    retry = ctrl._retry
+    ctrl._retry = _AlwaysFails()
+    both_failed = ctrl.solve_problem(ctrl.build(q, v))
+    assert both_failed.fallback and not both_failed.retried and both_failed.levels[0].retried
+    ctrl._retry, ctrl._solvers = retry, [make_solver("daqp")]
+    plain = ctrl.solve_problem(ctrl.build(q, v))  # solved at once: no retry
+    assert plain.found and not plain.retried and not plain.levels[0].retried
 
     for bad in (0.0, -1e-4, float("nan"), float("inf"), "abc"):
         with pytest.raises(InvalidInput, match="regularization must be a finite number > 0"):

@@ -205,31 +205,47 @@ def test_level4_cuboid_third_finger_joins_and_turns_it_about_the_hinge_line():
 def test_level4_cuboid_third_finger_joins_without_qp_failures():
     """L4 goal 59 (training set; the retry was found on it): the third finger joins at
     7.26 s. From that tick on daqp cycles (fails) on the three-contact QP at the
-    controller's ε 1e-6; solved again with a joined retry regularisation of 1e-4 every
-    tick to 7.6 s has a solution and the grasp goes on (the default, 1e-4). Without the
-    retry, ten failed ticks in a row send the system back to Reset (7.27 s)."""
+    controller's ε 1e-6; solved again with a joined retry regularisation of 1e-4 (the
+    default) every tick has a solution. After 0.3 s of such ticks in a row
+    (``joined_retry_limit_s``, the default) the system goes back to Reset; with no limit the
+    grasp goes on. Without the retry, ten failed ticks in a row send it back to Reset
+    (7.27 s)."""
     from wbc.trifinger.benchmark import goal_set
     from wbc.trifinger.episode import EpisodeConfig, run_episode
 
     task = goal_set(4, 60, half_sizes_m=HALF_M)[59]
-    for eps in (1e-4, None):
+    for eps, limit_s in ((1e-4, "default"), (1e-4, None), (None, "default")):
         after_join = []
         retried = []
 
-        def record(t, plant, system, after_join=after_join, retried=retried, eps=eps):
+        def record(
+            t, plant, system, after_join=after_join, retried=retried, eps=eps, limit_s=limit_s
+        ):
             if t < 0.0015:
                 system.ctrl.gains = system.ctrl.gains.replace(joined_retry_regularization=eps)
+                if limit_s is None:
+                    system.joined_retry_limit_s = None
+                else:
+                    assert system.joined_retry_limit_s == 0.3
             if len(system.ctrl.fingers) == 3:
                 after_join.append(system.result.fallback)
-                retried.append("retry daqp" in system.result.levels[0].status)
+                retried.append(system.result.retried)
 
-        config = EpisodeConfig(object="cuboid", seconds=7.6, stop_when_held=False, record=False)
+        config = EpisodeConfig(object="cuboid", seconds=7.7, stop_when_held=False, record=False)
         result = run_episode(task, config, on_tick=record)
-        assert any("joins the grasp" in e for e in result.events), result.events
+        joins = [float(e.split(" s:")[0]) for e in result.events if "joins the grasp" in e]
+        assert joins, result.events
         failed = [e for e in result.events if "QP fallback" in e]
-        if eps is not None:
-            assert len(after_join) > 300 and not any(after_join), result.events
-            assert any(retried) and not failed, result.events
-            assert result.history[-1].dst == "goal", result.events
-        else:
+        capped = [float(e.split(" s:")[0]) for e in result.events if "QP retried" in e]
+        if eps is None:
             assert failed and sum(after_join) >= 1 and not any(retried), result.events
+            continue
+        # every tick after the join is solved, each by the retry
+        assert len(after_join) > 290 and not any(after_join) and not failed, result.events
+        assert all(retried[1:]), result.events
+        if limit_s is None:
+            assert not capped and result.history[-1].dst == "goal", result.events
+        else:
+            # 300 retried ticks in a row: back to Reset, the fingers released
+            assert len(capped) == 1 and 0.29 < capped[0] - joins[0] < 0.31, result.events
+            assert result.history[-1].dst == "reset", result.events

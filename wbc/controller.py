@@ -514,7 +514,9 @@ class WholeBodyController:
                 sol = self._rescue.solve(lv.H, lv.g, problem.E, problem.e, C, lo, up)
                 sol.status = f"{failed.status}; rescue {self._rescue.name}: {sol.status}"
                 sol.solve_time += failed.solve_time
+            retried = False
             if not sol.found and self.retry_regularization is not None and self._retry:
+                retried = True
                 failed = sol
                 extra = self.retry_regularization - problem.regularization
                 H = lv.H + extra * np.eye(lv.H.shape[0]) if extra > 0 else lv.H
@@ -526,7 +528,9 @@ class WholeBodyController:
                 sol.solve_time += failed.solve_time
             total += sol.solve_time
             reports.append(
-                LevelReport(lv.level, sol.found, sol.status, sol.solve_time, sol.iterations)
+                LevelReport(
+                    lv.level, sol.found, sol.status, sol.solve_time, sol.iterations, retried
+                )
             )
             if not sol.found:
                 if i == 0:

@@ -11,13 +11,18 @@ __all__ = ["SolveResult", "LevelReport"]
 
 @dataclass
 class LevelReport:
-    """One priority level of the cascade: its solver outcome."""
+    """One priority level of the cascade: its solver outcome.
+
+    ``retried``: the level's solvers failed and the regularised retry (the controller's
+    ``retry_regularization``) was tried, whatever it gave (``found`` says that).
+    """
 
     level: int
     found: bool
     status: str
     solve_time: float
     iterations: int
+    retried: bool = False
 
 
 @dataclass
@@ -39,6 +44,7 @@ class SolveResult:
         residuals: task name -> ``‖A x − b‖`` of its rows at the solution.
         levels: per-level solver reports.
         fallback: the fallback torque was used.
+        retried: a level of this tick was solved only by the regularised retry.
     """
 
     found: bool
@@ -53,3 +59,7 @@ class SolveResult:
     levels: list[LevelReport] = field(default_factory=list)
     fallback: bool = False
     x: np.ndarray | None = None
+
+    @property
+    def retried(self) -> bool:
+        return any(lv.retried and lv.found for lv in self.levels)

@@ -113,7 +113,8 @@ class Gains:
     #: 1e-4, 0.0778 / 0.2060 / 0.1791 without (goals 4 / 39 / 49 0.360 / 0.525 / 0.173 ->
     #: 0.124 / 0.166 / 0.012; 14 / 47 / 59 0.325 / 0.400 / 0.014 -> 0.347 / 0.445 / 0.062: on
     #: goal 59 every tick after the join fails and is solved again, and the grasp it keeps
-    #: ends worse than the Reset did); at DAQP_ITER_LIMIT 50 0.0670 / 0.1947 / 0.1764. The
+    #: ends worse than the Reset did, which the FSM's ``joined_retry_limit_s`` now ends
+    #: after 0.3 s); at DAQP_ITER_LIMIT 50 0.0670 / 0.1947 / 0.1764. The
     #: exact solution of the same QP (the Jacobi-scaled rescue,
     #: ``TriFingerController.rescue_joined``, the retry off) did worse: 0.0754 / 0.2349 on
     #: goals 0-39. As the regularisation of every tick while three hold, 1e-4 made the small

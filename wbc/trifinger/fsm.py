@@ -60,7 +60,8 @@ the orientation about the line too, to the end of the episode.
 Timeouts of every state, a dropped object (the fingertip sensors lose the object for
 ``drop_time_s``) or a lost grasp go back to Reset, which re-plans from the object's pose; so
 does, for the cuboid, a QP with no solution (any tick in Into, _FALLBACK_TICKS in a row while
-it is held).
+it is held), and at level 4 a three-finger grasp whose QP only the regularised retry has solved
+for ``joined_retry_limit_s``.
 """
 
 from __future__ import annotations
@@ -167,6 +168,14 @@ _SAME_PLAN_M = 0.003  # cuboid L4: contacts this close (object frame): the same 
 # into the face, L4 goal 9's tip felt 0.04 N)
 _JOIN_TOUCH_SHARE = 0.2
 _FALLBACK_TICKS = 10  # cuboid: this many fallback ticks in a row while held: back to Reset
+#: cuboid L4, three fingers holding: this long [s] of ticks in a row that only the retry
+#: solved: back to Reset. On the training goals (40-59) the runs of retried ticks were 11
+#: to 76 ticks long and then failed, except goal 59: every tick from its join at 7.26 s to
+#: the end (7739), ending at 0.062, where a Reset at the join had ended at 0.0135. Goal 59
+#: with 1.0 s: 0.0397, with 0.3 s: 0.0326. On the 60 goals (evaluation / held-out /
+#: training) 0.0670 / 0.1947 / 0.1749 against 0.0670 / 0.1947 / 0.1764 with no limit:
+#: only goal 59 changed
+_RETRY_RUN_S = 0.3
 _VIA_DONE_M = 0.02  # cuboid: the object this close to the last intermediate: no second carry [m]
 #: cuboid, levels 1-3: if no intermediate point works with the cuboid turned as it is, these
 #: turns about the vertical on the carry there are tried, smallest first [rad]
@@ -333,6 +342,10 @@ class TriFingerSystem:
         #: the 60 goals: 0.0635 / 0.1933 / 0.1705 against 0.0611 / 0.1803 / 0.1717 (goals 4 /
         #: 30 / 39 / 59 0.043 / 0.067 / 0.030 / 0.013 -> 0.090 / 0.294 / 0.088 / 0.048)
         self.joined_fallback_reset = True
+        #: ... and a run of ticks this long [s] that only the regularised retry solved
+        #: (``Gains.joined_retry_regularization``) while three hold goes back to Reset too
+        #: (None: no limit). See _RETRY_RUN_S.
+        self.joined_retry_limit_s: float | None = _RETRY_RUN_S
         self._holding: tuple[int, ...] = ()
         self._tips_local = np.zeros((0, 3))
         self._normals_local = np.zeros((0, 3))
@@ -1189,6 +1202,7 @@ class TriFingerSystem:
         self._last_touch_t = self.t
         self._held_since = None
         self._fallback_run = 0
+        self._retry_run = 0
         self._nudge = None
         self._nudges = 0
 
@@ -1270,9 +1284,14 @@ class TriFingerSystem:
             # after _FALLBACK_TICKS ticks of it in a row
             self._fallback_run = self._fallback_run + 1 if self.result.fallback else 0
             joined = len(f) > len(self.plan.fingers)
+            self._retry_run = self._retry_run + 1 if joined and self.result.retried else 0
+            limit = self.joined_retry_limit_s
             if self._fallback_run >= _FALLBACK_TICKS and (self.joined_fallback_reset or not joined):
                 self.events.append(f"{self.t:.3f} s: QP fallback in {self.state}")
                 self.fsm.fail("no QP solution while holding the object")
+            elif limit is not None and self._retry_run * self.ctrl.dt >= limit:
+                self.events.append(f"{self.t:.3f} s: QP retried for {limit:g} s in {self.state}")
+                self.fsm.fail("the grasp QP solved only with the regularised retry")
 
     def _hinge_error(self) -> tuple[float, np.ndarray, np.ndarray]:
         """Cuboid L4, two fingers: :func:`~wbc.trifinger.hinge.hinge_error` of the estimate."""
