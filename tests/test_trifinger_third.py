@@ -249,3 +249,20 @@ def test_level4_cuboid_third_finger_joins_without_qp_failures():
             # 300 retried ticks in a row: back to Reset, the fingers released
             assert len(capped) == 1 and 0.29 < capped[0] - joins[0] < 0.31, result.events
             assert result.history[-1].dst == "reset", result.events
+
+
+def test_joined_retry_limit_takes_a_positive_time_or_none_and_names_bad_values():
+    from wbc.trifinger.benchmark import Pose
+    from wbc.trifinger.fsm import TriFingerSystem
+
+    goal = Pose(np.array([0.0, 0.0, 0.07]), np.array([1.0, 0.0, 0.0, 0.0]))
+    system = TriFingerSystem(make_scene("cuboid"), goal, 4)
+    assert system.joined_retry_limit_s == 0.3  # the default
+    system.joined_retry_limit_s = 1
+    assert system.joined_retry_limit_s == 1.0 and isinstance(system.joined_retry_limit_s, float)
+    for bad in (0.0, -0.3, float("nan"), float("inf"), "0.3", True):
+        with pytest.raises(InvalidInput, match="joined_retry_limit_s must be a finite number > 0"):
+            system.joined_retry_limit_s = bad
+        assert system.joined_retry_limit_s == 1.0  # unchanged
+    system.joined_retry_limit_s = None
+    assert system.joined_retry_limit_s is None

@@ -342,10 +342,10 @@ class TriFingerSystem:
         #: the 60 goals: 0.0635 / 0.1933 / 0.1705 against 0.0611 / 0.1803 / 0.1717 (goals 4 /
         #: 30 / 39 / 59 0.043 / 0.067 / 0.030 / 0.013 -> 0.090 / 0.294 / 0.088 / 0.048)
         self.joined_fallback_reset = True
-        #: ... and a run of ticks this long [s] that only the regularised retry solved
-        #: (``Gains.joined_retry_regularization``) while three hold goes back to Reset too
-        #: (None: no limit). See _RETRY_RUN_S.
-        self.joined_retry_limit_s: float | None = _RETRY_RUN_S
+        #: ... and a run of ticks ``joined_retry_limit_s`` long that only the regularised
+        #: retry solved (``Gains.joined_retry_regularization``) while three hold goes back to
+        #: Reset too
+        self.joined_retry_limit_s = _RETRY_RUN_S
         self._holding: tuple[int, ...] = ()
         self._tips_local = np.zeros((0, 3))
         self._normals_local = np.zeros((0, 3))
@@ -400,6 +400,24 @@ class TriFingerSystem:
     @property
     def state(self) -> str:
         return self.fsm.state
+
+    @property
+    def joined_retry_limit_s(self) -> float | None:
+        """Cuboid L4, three fingers holding: a run of ticks this long [s] that only the
+        regularised retry solved goes back to Reset; None for no limit (see _RETRY_RUN_S)."""
+        return self._joined_retry_limit_s
+
+    @joined_retry_limit_s.setter
+    def joined_retry_limit_s(self, limit_s: float | None) -> None:
+        if limit_s is not None:
+            number = isinstance(limit_s, (int, float)) and not isinstance(limit_s, bool)
+            ok = number and np.isfinite(limit_s) and limit_s > 0
+            if not ok:
+                raise InvalidInput(
+                    f"joined_retry_limit_s must be a finite number > 0 [s] or None, got {limit_s!r}"
+                )
+            limit_s = float(limit_s)
+        self._joined_retry_limit_s = limit_s
 
     # ------------------------------------------------------------------ helpers
     def _object_rotation(self) -> np.ndarray:
