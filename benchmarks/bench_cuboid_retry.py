@@ -71,7 +71,7 @@ def _run(goal: int, seconds: float) -> dict:
         level = result.levels[0]
         if not level.found:
             groups["failed"].append(level.solve_time)
-        elif "retry" in level.status:
+        elif level.retried:
             groups["retried"].append(level.solve_time)
         else:
             groups["solved"].append(level.solve_time)
