@@ -310,27 +310,34 @@ def _random_rotation(seed: int) -> np.ndarray:
 
 @pytest.mark.parametrize("seed", range(6))
 @pytest.mark.parametrize("axis", [0, 1])
-def test_hinge_offset_hangs_the_cuboid_in_the_goal_orientation(seed, axis):
+@pytest.mark.parametrize("max_share", [None, 0.5, 1.0])
+def test_hinge_offset_hangs_the_cuboid_in_the_goal_orientation(seed, axis, max_share):
     """Two point contacts on the faces ±axis, both offset by hinge_offset(goal's up): in the
     goal orientation the centre of mass lies in the vertical plane through the line between
     them, below it (gravity has no moment about the line: the only way a hinge holds it
-    there), the offset within 0.7 of the faces' half sizes."""
+    there), the offset within max_share (default 0.7) of the faces' half sizes and touching
+    that bound along one of the face's directions."""
     from wbc.trifinger.grasp import hinge_offset
 
     goal = _random_rotation(seed)
-    offset, share = hinge_offset(CUBOID_HALF_M, axis, goal.T @ Z)
+    if max_share is None:
+        offset, share = hinge_offset(CUBOID_HALF_M, axis, goal.T @ Z)
+        max_share = 0.7
+    else:
+        offset, share = hinge_offset(CUBOID_HALF_M, axis, goal.T @ Z, max_share)
     if share < 0.05:
         pytest.skip("the goal's up direction is along the axis: no hinge")
     others = [i for i in range(3) if i != axis]
     assert offset[axis] == 0.0
-    assert np.all(np.abs(offset[others]) <= 0.7 * CUBOID_HALF_M[others] + 1e-12), offset
+    used = np.abs(offset[others]) / CUBOID_HALF_M[others]
+    assert np.all(used <= max_share + 1e-12) and np.max(used) > max_share - 1e-12, used
     centre = np.array([0.02, -0.03, 0.08])
     e = np.eye(3)[axis] * CUBOID_HALF_M[axis]
     p1, p2 = (centre + goal @ (s * e + offset) for s in (1.0, -1.0))
     d = (p2 - p1) / np.linalg.norm(p2 - p1)
     c = centre - p1
     to_com = c - (c @ d) * d  # from the line to the centre of mass, perpendicular to it
-    assert np.linalg.norm(to_com) > 0.005
+    assert np.linalg.norm(to_com) > 0.9 * max_share * np.min(CUBOID_HALF_M[others])
     # in the vertical plane through the line (no gravity moment about it), below it
     assert abs(d @ np.cross(to_com, Z)) < 1e-12 and to_com[2] < -0.001, to_com
 
@@ -347,6 +354,9 @@ def test_hinge_offset_errors_and_an_up_direction_along_the_axis():
         hinge_offset(CUBOID_HALF_M, 0, np.zeros(3))
     with pytest.raises(InvalidInput, match="half_sizes must be 3 positive lengths"):
         hinge_offset([0.01, -0.04, 0.01], 0, Z)
+    for bad in (0.0, -0.5, 1.5, float("nan"), True, "0.5"):
+        with pytest.raises(InvalidInput, match=r"max_share must be in \(0, 1\].*got"):
+            hinge_offset(CUBOID_HALF_M, 0, Z, bad)
 
 
 def test_long_axis_hinge_is_on_the_end_faces():

@@ -12,6 +12,7 @@ from wbc.trifinger.benchmark import goal_set
 from wbc.trifinger.grasp import face_normals_local
 from wbc.trifinger.hinge import (
     COMPENSATE_SHARE,
+    HINGE_OFFSET_SHARE,
     NUDGE_CLEARANCE_M,
     NUDGE_PRESS_M,
     NUDGE_WORSE_RAD,
@@ -196,6 +197,30 @@ def test_roll_options_set_it_down_face_up_with_a_goal_hinge():
         assert hinge_options(HALF_M, TIP_RADIUS_M, end, position, goal)
     standing = pin.exp3(np.array([np.pi / 2, 0.0, 0.0])) @ start  # long axis vertical
     assert roll_options(HALF_M, TIP_RADIUS_M, standing, position, goal) == []
+
+
+@pytest.mark.parametrize("goal_index", range(12))
+def test_hinge_and_roll_offsets_stay_within_their_share_of_the_faces(goal_index):
+    """Every goal hinge and roll regrasp of an L4 goal puts its contacts at most
+    HINGE_OFFSET_SHARE of the face's half sizes off the face centre, and along one of the
+    face's two directions at that bound (the offset is as long as the share allows)."""
+    task = goal_set(4, 12, half_sizes_m=HALF_M)[goal_index]
+    start = _rotation(task.start.quaternion)
+    position = np.asarray(task.start.position, dtype=float)
+    goal = _rotation(task.goal.quaternion)
+    offsets = [
+        (axis, o) for _, axis, o in hinge_options(HALF_M, TIP_RADIUS_M, start, position, goal)
+    ]
+    long = int(np.argmax(HALF_M))
+    offsets += [(long, o) for _, o, _ in roll_options(HALF_M, TIP_RADIUS_M, start, position, goal)]
+    if not offsets:
+        pytest.skip("no hinge and no roll here")
+    for axis, offset in offsets:
+        others = [i for i in range(3) if i != axis]
+        used = np.abs(offset[others]) / HALF_M[others]
+        assert offset[axis] == 0.0
+        assert np.all(used <= HINGE_OFFSET_SHARE + 1e-12), (axis, offset)
+        assert np.max(used) > HINGE_OFFSET_SHARE - 1e-12, (axis, offset)
 
 
 def _rotation(q):

@@ -25,6 +25,7 @@ from __future__ import annotations
 import itertools
 from collections.abc import Callable
 from dataclasses import dataclass
+from numbers import Real
 
 import numpy as np
 
@@ -377,7 +378,9 @@ def plan_grasp(
     )
 
 
-def hinge_offset(half_sizes, axis: int, up_local) -> tuple[np.ndarray, float]:
+def hinge_offset(
+    half_sizes, axis: int, up_local, max_share: float = _MAX_SHIFT
+) -> tuple[np.ndarray, float]:
     """The two-finger hinge of an elongated object on its faces ±``axis`` that lets it hang
     with the body direction ``up_local`` (3,) straight up: the contacts are offset from the
     face centres along ``up_local`` with its ``axis`` component removed (the object hangs
@@ -388,20 +391,31 @@ def hinge_offset(half_sizes, axis: int, up_local) -> tuple[np.ndarray, float]:
         half_sizes: (3,) object half sizes [m].
         axis: the body axis (0, 1, 2) of the two faces.
         up_local: (3,) the body direction that should point up while held.
+        max_share: the offset at most this share of the face's half sizes along each of
+            its two directions, in (0, 1] [-] (default 0.7). The hang does not depend on the
+            offset's length, only its direction: a shorter one keeps the contacts further
+            from the face's edges and hangs the object with less restoring moment.
 
     Returns:
-        (offset (3,) [m] in the object frame, within ``_MAX_SHIFT`` of the face's half sizes,
+        (offset (3,) [m] in the object frame, within ``max_share`` of the face's half sizes,
         and its unit direction's length before normalising [-]: 0 when ``up_local`` is along
         ``axis``, where no offset makes it hang that way).
 
     Raises:
-        InvalidInput: an axis not in (0, 1, 2), bad sizes, a zero ``up_local``.
+        InvalidInput: an axis not in (0, 1, 2), bad sizes, a zero ``up_local``, a
+            ``max_share`` not in (0, 1].
     """
     half = np.asarray(half_sizes, dtype=float)
     if half.shape != (3,) or not np.all(half > 0):
         raise InvalidInput(f"half_sizes must be 3 positive lengths [m], got {half_sizes!r}")
     if axis not in (0, 1, 2):
         raise InvalidInput(f"axis must be 0, 1 or 2 (a body axis), got {axis!r}")
+    if isinstance(max_share, bool) or not (
+        isinstance(max_share, Real) and 0.0 < max_share <= 1.0
+    ):
+        raise InvalidInput(
+            f"max_share must be in (0, 1] (a share of the face's half sizes), got {max_share!r}"
+        )
     u = np.array(up_local, dtype=float).reshape(-1)
     if u.shape != (3,) or not np.linalg.norm(u) > 1e-9:
         raise InvalidInput(f"up_local must be a nonzero 3-vector, got {up_local!r}")
@@ -412,7 +426,7 @@ def hinge_offset(half_sizes, axis: int, up_local) -> tuple[np.ndarray, float]:
         return np.zeros(3), 0.0
     u /= n
     others = [i for i in range(3) if i != axis]
-    scale = min(_MAX_SHIFT * half[i] / max(abs(u[i]), 1e-9) for i in others)
+    scale = min(max_share * half[i] / max(abs(u[i]), 1e-9) for i in others)
     return scale * u, n
 
 

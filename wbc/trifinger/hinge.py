@@ -51,6 +51,7 @@ __all__ = [
     "HINGE_LAST_SWING_RAD",
     "PIVOT_MAX_SWING_RAD",
     "HINGE_MAX_YAW_RAD",
+    "HINGE_OFFSET_SHARE",
     "HINGE_TILT_SIN",
     "NUDGE_RAD",
     "NUDGES",
@@ -78,6 +79,12 @@ __all__ = [
 HINGE_FACE_SIN = 0.3  #: its faces this close to vertical where it lies [-]
 HINGE_TILT_SIN = 0.8  #: the line through it this close to level at the goal [-]
 HINGE_MIN_SHARE = 0.3  #: the goal's up direction this far off the line [-]
+#: hinge and roll contacts at most this share of their face's half sizes off its centre [-].
+#: A shorter offset hangs it the same way with more face left to roll on before an edge, but
+#: no share measured better (L4 cuboid, mean cost on goals 40-59 / 60-99): 0.4 0.293 / -,
+#: 0.5 0.140 / -, 0.6 0.118 / 0.185, 0.7 0.175 / 0.180 (0.5 on goals 0-19 / 20-39: 0.169 /
+#: 0.178 against 0.067 / 0.195). One goal's cost moves between ~0.01 and ~0.5 on any change.
+HINGE_OFFSET_SHARE = 0.7
 HINGE_TABLE_M = 0.004  #: the tip spheres clear the table by this [m]
 HINGE_MAX_SWING_RAD = float(np.radians(65.0))  #: at most this swing as it leaves the table
 HINGE_LAST_SWING_RAD = float(np.radians(80.0))  #: ... when no roll helps
@@ -206,7 +213,7 @@ def hinge_options(
     for axis in range(3):
         if abs(rotation[2, axis]) > HINGE_FACE_SIN or abs(goal_rotation[2, axis]) > HINGE_TILT_SIN:
             continue  # top / bottom faces where it lies; one finger under the other at the goal
-        offset, share = hinge_offset(half, axis, up_goal)
+        offset, share = hinge_offset(half, axis, up_goal, HINGE_OFFSET_SHARE)
         rise = float(rotation[2] @ offset)
         if share < HINGE_MIN_SHARE or position[2] + rise < tip_radius + HINGE_TABLE_M:
             continue  # no offset hangs it so, or the tips would hit the table
@@ -254,7 +261,9 @@ def roll_options(
         k = int(np.argmax(np.abs(rolled[2])))
         side = np.zeros(3)
         side[k] = np.sign(rolled[2, k])  # the body axis that comes up
-        offset, _ = hinge_offset(half, long, side + (ROLL_RISE if sign else 1.0) * up_now)
+        offset, _ = hinge_offset(
+            half, long, side + (ROLL_RISE if sign else 1.0) * up_now, HINGE_OFFSET_SHARE
+        )
         for yaw in np.radians(np.arange(-90.0, 90.1, 15.0)):
             if sign == 0.0 and yaw == 0.0:
                 continue  # no turn: not a regrasp
@@ -273,7 +282,7 @@ def roll_options(
                 k = int(np.argmax(np.abs(rolled[2])))
                 side = np.zeros(3)
                 side[k] = np.sign(rolled[2, k])
-                offset, _ = hinge_offset(half, long, side + ROLL_RISE * up_now)
+                offset, _ = hinge_offset(half, long, side + ROLL_RISE * up_now, HINGE_OFFSET_SHARE)
                 options.append((0.25 * np.pi / 2 + then[0][0], offset, rolled))
     return sorted(options, key=lambda o: o[0])
 
