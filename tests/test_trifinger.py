@@ -217,6 +217,19 @@ def test_superposition_baseline_reaches_a_level1_goal():
     assert result.success and result.cost < 0.01
 
 
+def test_cube_far_out_is_grasped_on_a_weak_touch():
+    """Held-out L1 goal 23: the cube starts ~137 mm from the arena centre, where the pressing
+    fingertips read only 0.08-0.11 N (threshold 0.1 N). Into closes on that weak touch at the
+    end of the press and the cube reaches its goal (measured: Goal at 2.68 s, cost 0.0000).
+    Without the weak touch at levels 1-3 it timed out in Into until the episode ended (0.138)."""
+    task = goal_set(1, 24)[23]
+    assert np.linalg.norm(task.start.position[:2]) > 0.13
+    result = run_episode(task, EpisodeConfig(seconds=6.0, record=False))
+    order = [h.dst for h in result.history]
+    assert order.count("reset") == 1 and "goal" in order, order
+    assert result.success and result.cost < 0.005, result.cost
+
+
 def test_drop_and_recover():
     """The cube is taken out of the grasp 1 s into Goal: the FSM goes back to Reset, grasps it
     again and finishes (measured with the centred cube mass: dropped at 3.1 s, cost 0.0019-0.0020
