@@ -67,6 +67,7 @@ for ``joined_retry_limit_s``.
 from __future__ import annotations
 
 from dataclasses import replace
+from numbers import Real
 
 import numpy as np
 import pinocchio as pin
@@ -416,7 +417,7 @@ class TriFingerSystem:
     @joined_retry_limit_s.setter
     def joined_retry_limit_s(self, limit_s: float | None) -> None:
         if limit_s is not None:
-            number = isinstance(limit_s, (int, float)) and not isinstance(limit_s, bool)
+            number = isinstance(limit_s, Real) and not isinstance(limit_s, bool)
             ok = number and np.isfinite(limit_s) and limit_s > 0
             if not ok:
                 raise InvalidInput(
