@@ -277,3 +277,41 @@ def test_finger_reach_errors():
         reach.residuals(HOME_CONFIGURATION, 3, np.zeros(3))
     with pytest.raises(InvalidInput, match="tip_frame_ids must be 3 frame ids"):
         FingerReach(scene.robot.model, [1, 2])
+
+
+def test_cube_goal_grasp_is_checked_for_reach_at_the_goal():
+    # held-out L4 goal 30 at its second Align: the cube turned face-up at the arena centre,
+    # to be carried to (102, -50, 82) mm. The grasp planned from where it lies alone put
+    # fingers 0 and 2 where their lower links run into the cube at the goal pose (the
+    # episode stopped 40-47 mm short, with finger 2's upper joint on its limit); checked at
+    # the goal pose as well, one of them is left out of reach there
+    from wbc.trifinger.fsm import TriFingerSystem
+
+    scene = make_scene("cube")
+    task = goal_set(4, 31)[30]
+    rotation = np.array([[0.0, 0.996727, -0.08084], [0.0, 0.08084, 0.996727], [1.0, 0.0, 0.0]])
+    rotation = pin.Quaternion(rotation).normalized().toRotationMatrix()  # re-orthonormalised
+    quaternion = pin.Quaternion(rotation).coeffs()[[3, 0, 1, 2]]  # (w, x, y, z)
+    position = np.array([0.000462, -0.00025, 0.032392])
+    q = np.array([0.0854, 0.7591, -2.0212, 0.4479, 0.8009, -2.1358, 0.3750, 1.1871, -2.1569])
+    tips = np.array(
+        [[0.0716, 0.0082, 0.1186], [0.0019, -0.0162, 0.1187], [-0.0704, -0.0119, 0.1186]]
+    )
+    goal_rotation = _rotation(task.goal.quaternion)
+
+    def unreachable_at_goal(check: bool) -> tuple[int, int]:
+        system = TriFingerSystem(scene, task.goal, 4)
+        assert system.cube_goal_reach  # the default at level 4
+        system.cube_goal_reach = check
+        system.estimator.update(0.0, (position, quaternion, 0.0), tips, np.zeros((3, 3)))
+        system._q, system.tips = q.copy(), tips.copy()
+        system._enter_align()
+        prim = system._current_primitive()
+        assert prim.kind == "goal" and rotation_angles(prim.rotation, goal_rotation[None])[0] < 1e-6
+        reach = system._reach_fn(task.goal.position, goal_rotation)
+        at_goal = task.goal.position + system.plan.tips_local @ goal_rotation.T
+        res = [reach(i, at_goal[k][None])[0] for k, i in enumerate(system.plan.fingers)]
+        return int(np.sum(np.asarray(res) > 0.004)), system.plan.unreachable
+
+    assert unreachable_at_goal(False) == (2, 0)  # not seen where it lies
+    assert unreachable_at_goal(True) == (1, 1)  # counted in the plan

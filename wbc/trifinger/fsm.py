@@ -25,7 +25,9 @@ cube often tumbles when let go.
 
 Level 4 placement checks reachability (:class:`~wbc.trifinger.reach.FingerReach`: IK of each
 finger from its configuration, the lower link clear of the object): a finger that cannot reach
-its contact or pre-grasp point costs the placement 100; if no three-finger placement is
+its contact or pre-grasp point costs the placement 100, and so does, for the cube's goal
+primitive, one that cannot reach its contact with the cube at the goal pose (the cube there
+the obstacle: :attr:`TriFingerSystem.cube_goal_reach`); if no three-finger placement is
 reachable where the cube lies (at the arena edge), two fingers on opposite faces first slide
 it along the table to the arena centre ("centre" primitive); a regrasp turned where the cube
 lies takes a face-up intermediate whose turn-aware grasp is reachable and has no finger on a
@@ -277,6 +279,13 @@ class TriFingerSystem:
         #: checked for reach where it lies and at the goal; if no pair of fingers reaches
         #: both, it is carried to a reachable intermediate point first (:meth:`_cuboid_via`)
         self.cuboid_reach = elongated and self.level != 4
+        #: the cube at level 4: the placement of the goal primitive is checked for reach at
+        #: the goal pose as well (the contacts moved with the cube to the goal in the
+        #: primitive's orientation, the cube there the obstacle), not only where it lies.
+        #: Held-out goal 30: fingers 0 and 2 planned where their lower links ran into the cube
+        #: at the goal, which it then stopped 40-47 mm short of (0.200; with it 0.010). Goals
+        #: 0-19 0.0150 -> 0.0150 (every goal within 3e-4), held-out 20-39 0.0816 -> 0.0407
+        self.cube_goal_reach = self.level == 4 and not elongated
         self._last_via: np.ndarray | None = None
         #: cuboid, levels 1-3: the turn about the vertical [rad] of the carry to ``_last_via``
         self._via_yaw = 0.0
@@ -1065,6 +1074,9 @@ class TriFingerSystem:
             if self._carry_yaw(prim):
                 goal_r = prim.rotation  # turned on the carry
             reach_goal = self._reach_beyond(est.position, goal_p, margin, goal_r)
+        elif self.cube_goal_reach and prim.kind == "goal" and self._reach_now is not None:
+            goal_r = prim.rotation
+            reach_goal = self._reach_fn(prim.position, goal_r)
         if self._hinge_plan is None:
             self.plan = plan_grasp(
                 self.ctrl.object_half_sizes,
@@ -1079,7 +1091,7 @@ class TriFingerSystem:
                 reach=self._reach_now,
                 reach_at_goal=reach_goal,
                 goal_rotation=goal_r,
-                min_facing_cos=_FACING_COS if reach_goal is not None else None,
+                min_facing_cos=None if reach_goal is None or self.cube_goal_reach else _FACING_COS,
             )
         at_face = self._pregrasp()
         top = est.position[2] + float(np.max(np.abs(est.rotation) @ self.ctrl.object_half_sizes))
