@@ -284,7 +284,11 @@ class TriFingerSystem:
         #: primitive's orientation, the cube there the obstacle), not only where it lies.
         #: Held-out goal 30: fingers 0 and 2 planned where their lower links ran into the cube
         #: at the goal, which it then stopped 40-47 mm short of (0.200; with it 0.010). Goals
-        #: 0-19 0.0150 -> 0.0150 (every goal within 3e-4), held-out 20-39 0.0816 -> 0.0407
+        #: 0-19 0.0150 -> 0.0150 (every goal within 3e-4), held-out 20-39 0.0816 -> 0.0407,
+        #: fresh 40-79 0.0319 -> 0.0165 (paired -0.015 +- 0.015). Not adopted on top of it: a
+        #: finger out of reach only at the goal costing 50 instead of 100 (20-39 0.0407 ->
+        #: 0.0513, 50-59 0.0301 -> 0.0235); a Reset once a held finger read < 0.03 N for 0.5 s
+        #: (20-29 0.0181 -> 0.0585, 50-59 0.0301 -> 0.0413: it fired in grasps that held)
         self.cube_goal_reach = self.level == 4 and not elongated
         self._last_via: np.ndarray | None = None
         #: cuboid, levels 1-3: the turn about the vertical [rad] of the carry to ``_last_via``
