@@ -283,8 +283,8 @@ def test_cube_goal_grasp_is_checked_for_reach_at_the_goal():
     # held-out L4 goal 30 at its second Align: the cube turned face-up at the arena centre,
     # to be carried to (102, -50, 82) mm. The grasp planned from where it lies alone put
     # fingers 0 and 2 where their lower links run into the cube at the goal pose (the
-    # episode stopped 40-47 mm short, with finger 2's upper joint on its limit); checked at
-    # the goal pose as well, one of them is left out of reach there
+    # episode stopped 40-47 mm short, finger 2's upper-to-middle joint at its limit);
+    # checked at the goal pose as well, one of them is left out of reach there
     from wbc.trifinger.fsm import TriFingerSystem
 
     scene = make_scene("cube")
