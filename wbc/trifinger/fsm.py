@@ -1069,7 +1069,7 @@ class TriFingerSystem:
         self._make_primitives()  # from the object's pose now: what is left to do
         prim = self._current_primitive()
         goal_p = prim.position if prim.kind == "goal" else None
-        reach_goal = goal_r = None
+        reach_goal = goal_r = facing = None
         if self._hinge_plan is not None:
             self.plan = self._hinge_plan  # the cuboid at level 4, hung from a hinge
         elif (self.cuboid_reach or self.cuboid_l4) and self._reach_now is not None:
@@ -1078,6 +1078,7 @@ class TriFingerSystem:
             if self._carry_yaw(prim):
                 goal_r = prim.rotation  # turned on the carry
             reach_goal = self._reach_beyond(est.position, goal_p, margin, goal_r)
+            facing = _FACING_COS if reach_goal is not None else None
         elif self.cube_goal_reach and prim.kind == "goal" and self._reach_now is not None:
             goal_r = prim.rotation
             reach_goal = self._reach_fn(prim.position, goal_r)
@@ -1095,7 +1096,7 @@ class TriFingerSystem:
                 reach=self._reach_now,
                 reach_at_goal=reach_goal,
                 goal_rotation=goal_r,
-                min_facing_cos=None if reach_goal is None or self.cube_goal_reach else _FACING_COS,
+                min_facing_cos=facing,
             )
         at_face = self._pregrasp()
         top = est.position[2] + float(np.max(np.abs(est.rotation) @ self.ctrl.object_half_sizes))
