@@ -283,7 +283,7 @@ class TriFingerSystem:
         #: the goal pose as well (the contacts moved with the cube to the goal in the
         #: primitive's orientation, the cube there the obstacle), not only where it lies.
         #: Held-out goal 30: fingers 0 and 2 planned where their lower links ran into the cube
-        #: at the goal, which it then stopped 40-47 mm short of (0.200; with it 0.010). Goals
+        #: at the goal, which it then stopped 40-47 mm short of (0.183; with it 0.010). Goals
         #: 0-19 0.0150 -> 0.0150 (every goal within 3e-4), held-out 20-39 0.0816 -> 0.0407,
         #: fresh 40-79 0.0319 -> 0.0165 (paired -0.015 +- 0.015). Not adopted on top of it: a
         #: finger out of reach only at the goal costing 50 instead of 100 (20-39 0.0407 ->
