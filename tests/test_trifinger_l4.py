@@ -286,6 +286,7 @@ def test_cube_goal_grasp_is_checked_for_reach_at_the_goal():
     # episode stopped 40-47 mm short, finger 2's upper-to-middle joint at its limit);
     # checked at the goal pose as well, one of them is left out of reach there
     from wbc.trifinger.fsm import TriFingerSystem
+    from wbc.trifinger.reach import REACH_TOLERANCE_M
 
     scene = make_scene("cube")
     task = goal_set(4, 31)[30]
@@ -311,7 +312,7 @@ def test_cube_goal_grasp_is_checked_for_reach_at_the_goal():
         reach = system._reach_fn(task.goal.position, goal_rotation)
         at_goal = task.goal.position + system.plan.tips_local @ goal_rotation.T
         res = [reach(i, at_goal[k][None])[0] for k, i in enumerate(system.plan.fingers)]
-        return int(np.sum(np.asarray(res) > 0.004)), system.plan.unreachable
+        return int(np.sum(np.asarray(res) > REACH_TOLERANCE_M)), system.plan.unreachable
 
     assert unreachable_at_goal(False) == (2, 0)  # not seen where it lies
     assert unreachable_at_goal(True) == (1, 1)  # counted in the plan
