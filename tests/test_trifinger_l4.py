@@ -264,6 +264,55 @@ def test_plan_grasp_with_reach_at_the_arena_edge():
     assert n[0] @ n[1] == pytest.approx(-1.0)  # opposite faces
 
 
+def test_shaft_check_rejects_a_posture_whose_tip_capsule_side_meets_the_cuboid():
+    # level-4 cuboid goal 75, its second Into (6.98 s): finger 0's planned tip centre 4 mm
+    # below the top edge of a long face, reached with its tip capsule leaning over the
+    # cuboid. The episode pressed for 2 s with finger 0's sensor at 0 (timeout)
+    from wbc.trifinger.reach import FingerReach
+
+    scene = make_scene("cuboid")
+    ids = [scene.robot.frame_id(scene.frames[f"fingertip{i}"]) for i in range(3)]
+    reach = FingerReach(scene.robot.model, ids, tip_radius_m=scene.params["tip_radius_m"])
+    half = np.array([0.01, 0.04, 0.01])
+    p = np.array([0.07554, 0.04308, 0.00989])
+    quat = np.array([0.602906, -0.369465, 0.602906, 0.369465])  # w, x, y, z
+    r = _rotation(quat)
+    q0 = np.array([-0.18528, 0.19065, -0.70013, 0.0, 0.9, -2.0, 0.1005, 0.15643, -0.96467])
+    tips = {0: np.array([0.11691, 0.014145, 0.014092]), 2: np.array([0.027809, 0.059544, 0.014092])}
+    box = (p, r, half)
+    for f in (0, 2):
+        assert reach.residuals(q0, f, tips[f][None], box)[0] < 1e-4  # the link check passes
+    assert np.isinf(reach.residuals(q0, 0, tips[0][None], box, shaft_check=True)[0])
+    assert reach.residuals(q0, 2, tips[2][None], box, shaft_check=True)[0] < 1e-4
+    assert reach.shaft_clearance(q0, 2, *box) >= 0.01 - 0.001
+    # MuJoCo: both tips 1 mm into their faces. Finger 0's capsule side is in the cuboid
+    # 12-13 mm from its tip centre (outside the 12 mm touch sphere) and its sensor reads 0;
+    # finger 2's reads the press
+    targets = _tips(scene, q0)
+    for f in (0, 2):
+        local = (tips[f] - p) @ r
+        k = int(np.argmax(np.abs(local) / half))
+        targets[f] = tips[f] - 0.001 * np.sign(local[k]) * r[:, k]
+    q, residual = reach.solve(q0, targets)
+    assert np.all(residual < 1e-5)
+    plant = MujocoPlant(scene)
+    plant.reset(q)
+    plant.set_object_pose("object", p, quat)
+    touch = [float(plant.true_state().sensors[f"fingertip{i}_touch"][0]) for i in range(3)]
+    assert touch[0] == 0.0 and touch[2] > 0.2, touch
+    m, d = plant.model, plant.data
+    centre = _tips(scene, q)[0]
+    shaft = []
+    for c in d.contact[: d.ncon]:
+        bodies = {
+            mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, m.geom_bodyid[g])
+            for g in (c.geom1, c.geom2)
+        }
+        if bodies == {"finger_tip_link_0", "cuboid"}:
+            shaft.append(float(np.linalg.norm(c.pos - centre)))
+    assert max(shaft) > 0.012, shaft
+
+
 def test_finger_reach_errors():
     from wbc.errors import InvalidShape
     from wbc.trifinger.reach import FingerReach
@@ -277,6 +326,9 @@ def test_finger_reach_errors():
         reach.residuals(HOME_CONFIGURATION, 3, np.zeros(3))
     with pytest.raises(InvalidInput, match="tip_frame_ids must be 3 frame ids"):
         FingerReach(scene.robot.model, [1, 2])
+    ids = [scene.robot.frame_id(scene.frames[f"fingertip{i}"]) for i in range(3)]
+    with pytest.raises(InvalidInput, match=r"tip_radius_m must be > 0 \[m\], got -0.01"):
+        FingerReach(scene.robot.model, ids, tip_radius_m=-0.01)
 
 
 def test_cube_goal_grasp_is_checked_for_reach_at_the_goal():

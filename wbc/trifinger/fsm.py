@@ -272,7 +272,11 @@ class TriFingerSystem:
         self.tips = self.home_tips.copy()
         #: level 4: fingertip reachability (IK from the current configuration) in the placement
         self.reach_check = True
-        self._finger_reach = FingerReach(model, self._tip_ids)
+        #: the cuboid at level 4: the reach check also rejects a posture whose tip capsule
+        #: would meet the object with its side, outside the touch sensor (goal 75's second
+        #: Into pressed the cuboid's top edge with finger 0's shaft for 2 s, its sensor at 0)
+        self.shaft_check = self.cuboid_l4
+        self._finger_reach = FingerReach(model, self._tip_ids, tip_radius_m=self.ctrl.tip_radius)
         self._q = HOME_CONFIGURATION.copy()
         self._reach_now = None
         #: an elongated object (the cuboid, two-finger grasp) at levels 1-3: the placement is
@@ -807,7 +811,9 @@ class TriFingerSystem:
         def reach(i: int, points: np.ndarray) -> np.ndarray:
             key = (i, np.asarray(points, dtype=float).tobytes())
             if key not in cache:
-                cache[key] = self._finger_reach.residuals(q, i, points, box)
+                cache[key] = self._finger_reach.residuals(
+                    q, i, points, box, shaft_check=self.shaft_check
+                )
             return cache[key]
 
         return reach

@@ -15,7 +15,7 @@ import pinocchio as pin
 
 from wbc.errors import InvalidInput, InvalidShape
 
-__all__ = ["FingerReach", "REACH_TOLERANCE_M", "LINK_RADIUS_M"]
+__all__ = ["FingerReach", "REACH_TOLERANCE_M", "LINK_RADIUS_M", "TIP_SHAFT_M", "SHAFT_MARGIN_M"]
 
 #: a fingertip target is reachable when the IK ends within this of it [m]
 REACH_TOLERANCE_M = 0.004
@@ -23,6 +23,18 @@ REACH_TOLERANCE_M = 0.004
 LINK_RADIUS_M = 0.012
 _LINK_FROM_TIP_M = 0.025  # the link axis is checked from this far above the tip centre [m]
 _LINK_SAMPLES = 12
+#: the tip's collision capsule: its axis runs this far from the tip centre up the tip frame's
+#: z axis (the plant's model, :mod:`models.trifinger`) [m]
+TIP_SHAFT_M = 0.0115
+#: the shaft's part outside the touch sensor's 12 mm sphere: axis points this far and more
+#: above the tip centre (a 10 mm capsule's surface there is >= 12 mm from the centre) [m]
+_SHAFT_UNSENSED_FROM_M = 0.0066
+_SHAFT_SAMPLES = 4
+#: a posture is out of reach when the shaft's unsensed part comes this much closer to the
+#: box than the tip radius [m]. Level-4 cuboid goals 60-79 (17 goals, 38 Into): the four
+#: Into that timed out on an unfelt shaft contact were planned at -1.1 / -1.6 / -1.6 /
+#: -2.8 mm, the felt ones at -1.1 mm and above (four below zero)
+SHAFT_MARGIN_M = 0.001
 
 
 class FingerReach:
@@ -33,12 +45,24 @@ class FingerReach:
         tip_frame_ids: the three fingertip frame ids.
         iterations: damped least-squares iterations per target.
         damping: the damping λ² of the least-squares step [m²].
+        tip_radius_m: radius of the tip sphere and its capsule [m].
 
     Raises:
-        InvalidInput: not 3 fingertip frames, or a model that is not 9 joints.
+        InvalidInput: not 3 fingertip frames, a model that is not 9 joints, or a tip radius
+            that is not positive.
     """
 
-    def __init__(self, model, tip_frame_ids, *, iterations: int = 40, damping: float = 1e-4):
+    def __init__(
+        self,
+        model,
+        tip_frame_ids,
+        *,
+        iterations: int = 40,
+        damping: float = 1e-4,
+        tip_radius_m: float = 0.01,
+    ):
+        if not tip_radius_m > 0.0:
+            raise InvalidInput(f"tip_radius_m must be > 0 [m], got {tip_radius_m!r}")
         if len(tip_frame_ids) != 3:
             raise InvalidInput(f"tip_frame_ids must be 3 frame ids, got {tip_frame_ids!r}")
         if model.nq != 9 or model.nv != 9:
@@ -48,6 +72,7 @@ class FingerReach:
         self.tip_frame_ids = list(tip_frame_ids)
         self.iterations = int(iterations)
         self.damping = float(damping)
+        self.tip_radius_m = float(tip_radius_m)
         self.lower = model.lowerPositionLimit.copy()
         self.upper = model.upperPositionLimit.copy()
         names = [f"finger_middle_to_lower_joint_{a}" for a in (0, 120, 240)]
@@ -66,6 +91,20 @@ class FingerReach:
         length = float(np.linalg.norm(axis))
         s = np.linspace(min(_LINK_FROM_TIP_M / max(length, 1e-9), 1.0), 1.0, _LINK_SAMPLES)
         points = tip + s[:, None] * axis
+        local = (points - np.asarray(position, dtype=float)) @ np.asarray(rotation, dtype=float)
+        outside = np.maximum(np.abs(local) - np.asarray(half_sizes, dtype=float), 0.0)
+        return float(np.min(np.linalg.norm(outside, axis=1)))
+
+    def shaft_clearance(self, q: np.ndarray, finger: int, position, rotation, half_sizes) -> float:
+        """Smallest distance [m] from the unsensed part of the tip capsule's axis of
+        ``finger`` (from :data:`_SHAFT_UNSENSED_FROM_M` to :data:`TIP_SHAFT_M` above the tip
+        centre, along the tip frame's z axis) to a box at ``position`` (3,) [m] with
+        ``rotation`` (3, 3) and ``half_sizes`` (3,) [m], at configuration ``q``. Below the tip
+        radius, the capsule's side meets the box where the touch sensor does not feel it."""
+        pin.framesForwardKinematics(self.model, self.data, np.asarray(q, dtype=float))
+        tip = self.data.oMf[self.tip_frame_ids[finger]]
+        h = np.linspace(_SHAFT_UNSENSED_FROM_M, TIP_SHAFT_M, _SHAFT_SAMPLES)
+        points = tip.translation + h[:, None] * tip.rotation[:, 2]
         local = (points - np.asarray(position, dtype=float)) @ np.asarray(rotation, dtype=float)
         outside = np.maximum(np.abs(local) - np.asarray(half_sizes, dtype=float), 0.0)
         return float(np.min(np.linalg.norm(outside, axis=1)))
@@ -111,12 +150,22 @@ class FingerReach:
         return q, np.linalg.norm(targets - tips, axis=1)
 
     def residuals(
-        self, q0: np.ndarray, finger: int, points: np.ndarray, obstacle=None
+        self,
+        q0: np.ndarray,
+        finger: int,
+        points: np.ndarray,
+        obstacle=None,
+        *,
+        shaft_check: bool = False,
     ) -> np.ndarray:
         """(k,) distance [m] the fingertip of ``finger`` stays from each of ``points`` (k, 3)
         after the IK from ``q0`` (the other fingers are not moved); ``inf`` where the lower
         link then passes within :data:`LINK_RADIUS_M` of ``obstacle`` = ``(position,
-        rotation, half_sizes)`` (a box; None: no check).
+        rotation, half_sizes)`` (a box; None: no check), and with ``shaft_check`` also where
+        the unsensed part of the tip capsule (:meth:`shaft_clearance`) comes within the tip
+        radius minus :data:`SHAFT_MARGIN_M` of it: there the capsule's side would meet the
+        box before the sensed tip does, and an Into would press on without its sensor
+        tripping.
 
         Raises:
             InvalidInput: finger not 0, 1 or 2.
@@ -132,6 +181,12 @@ class FingerReach:
             targets[finger] = p
             q, res = self.solve(q0, targets)
             out[k] = res[finger]
-            if obstacle is not None and self.link_clearance(q, finger, *obstacle) < LINK_RADIUS_M:
+            if obstacle is None:
+                continue
+            if self.link_clearance(q, finger, *obstacle) < LINK_RADIUS_M:
+                out[k] = np.inf
+            elif shaft_check and (
+                self.shaft_clearance(q, finger, *obstacle) < self.tip_radius_m - SHAFT_MARGIN_M
+            ):
                 out[k] = np.inf
         return out
