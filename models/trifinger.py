@@ -21,8 +21,13 @@ links collide with the convex hulls of their STL meshes.
 
 Fingertip sensors, per finger ``i`` (names in ``MujocoPlant.read().sensors``):
 
-* ``fingertip{i}_touch`` (1,) [N]: normal contact force on the tip (MuJoCo ``touch`` sensor
-  on the site sphere of radius 12 mm around the tip centre);
+* ``fingertip{i}_touch`` (1,) [N]: normal contact force on the tip link (MuJoCo ``touch``
+  sensor on the site ``fingertip{i}_touch_zone``, a capsule 2 mm wider than the tip's
+  collision capsule around its whole axis). ``trifinger_simulation`` sums the normal forces
+  of every contact of the tip link (``getContactPoints(linkIndexA=tip)``), so a contact on
+  the capsule's side, up the finger, counts as it does there. (Before 2026-12-24 the site
+  was a 12 mm sphere around the tip centre: the side of the capsule could press on the
+  object unfelt, and an Into pressed on for its 2 s timeout.)
 * ``fingertip{i}_force`` (3,) [N]: net contact force that the environment applies on the
   tip geom, world axes (MuJoCo ``contact`` sensor, ``reduce="netforce"``);
 * ``fingertip{i}_tip_force`` (1,) [-]: the real robot's normalised reading, modelled as
@@ -204,6 +209,14 @@ def build_trifinger(
             rgba=[1, 0, 0, 0.3],
             group=4,
         )
+        tip.add_site(
+            name=f"fingertip{i}_touch_zone",
+            type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+            size=[_TIP_SITE_RADIUS_M, _TIP_CAPSULE_HALF_LENGTH_M, 0],
+            pos=[0, 0, _TIP_CAPSULE_HALF_LENGTH_M],
+            rgba=[1, 0, 0, 0.3],
+            group=4,
+        )
         frames[f"fingertip{i}"] = f"finger_tip_link_{angle}"
         sites[f"fingertip{i}"] = f"fingertip{i}"
         # the joint limits keep a finger off itself; skip the mesh hulls' false contacts
@@ -218,7 +231,7 @@ def build_trifinger(
             name=f"fingertip{i}_touch",
             type=mujoco.mjtSensor.mjSENS_TOUCH,
             objtype=mujoco.mjtObj.mjOBJ_SITE,
-            objname=f"fingertip{i}",
+            objname=f"fingertip{i}_touch_zone",
         )
         sensor = spec.add_sensor(
             name=f"fingertip{i}_force",

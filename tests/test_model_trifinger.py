@@ -158,6 +158,34 @@ def test_fingertip_sensor_reads_pressing_force():
     assert s["fingertip1_touch"][0] == 0.0 and s["fingertip2_touch"][0] == 0.0
 
 
+def test_touch_sensor_counts_every_contact_of_the_tip_link():
+    """As trifinger_simulation's tip force (every contact of the tip link): the cuboid's top
+    edge pressed by the side of finger 0's tip capsule, 12-13 mm from the tip centre (the
+    posture of level-4 cuboid goal 75's second Into), is felt, and the reading is the sum of
+    the normal forces of the tip's contacts."""
+    scene = build_trifinger("cuboid")
+    q = np.array([-0.10661, 0.31976, -0.88868, 0.0, 0.9, -2.0, 0.18142, 0.09645, -0.94743])
+    plant = MujocoPlant(scene)
+    plant.reset(q)
+    quat_wxyz = np.array([0.602906, -0.369465, 0.602906, 0.369465])
+    plant.set_object_pose("object", np.array([0.07554, 0.04308, 0.00989]), quat_wxyz)
+    m, d = plant.model, plant.data
+    tip_body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "finger_tip_link_0")
+    centre = plant.site_position("fingertip0")
+    normal_N, distance_m = 0.0, []
+    for i in range(d.ncon):
+        c = d.contact[i]
+        if tip_body in (m.geom_bodyid[c.geom1], m.geom_bodyid[c.geom2]):
+            f = np.zeros(6)
+            mujoco.mj_contactForce(m, d, i, f)
+            normal_N += f[0]
+            distance_m.append(float(np.linalg.norm(c.pos - centre)))
+    assert max(distance_m) > 0.012  # a contact off the old 12 mm sensor sphere
+    touch = plant.true_state().sensors["fingertip0_touch"][0]
+    assert touch > 0.2
+    assert touch == pytest.approx(normal_N, rel=1e-6)
+
+
 def test_cube_rests_and_a_fingertip_pushes_it(scene):
     plant = MujocoPlant(scene)
     start, end = np.array([0.11, 0.0, 0.03]), np.array([0.0, 0.0, 0.03])

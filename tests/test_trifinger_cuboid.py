@@ -601,6 +601,7 @@ def test_level4_cuboid_goal_hinge_keeps_the_lower_links_off_it_at_the_goal():
         s, _, _ = _cuboid_system(4, 7)
         assert s.goal_link_check  # the default
         s.goal_link_check = check
+        s.shaft_check = False  # the link check alone (the shaft check also rejects (1, 2))
         s.estimator.reset()
         s.estimator.update(0.0, camera, s.home_tips, np.zeros((3, 3)))
         s._reach_now = s._reach_fn()

@@ -267,7 +267,8 @@ def test_plan_grasp_with_reach_at_the_arena_edge():
 def test_shaft_check_rejects_a_posture_whose_tip_capsule_side_meets_the_cuboid():
     # level-4 cuboid goal 75, its second Into (6.98 s): finger 0's planned tip centre 4 mm
     # below the top edge of a long face, reached with its tip capsule leaning over the
-    # cuboid. The episode pressed for 2 s with finger 0's sensor at 0 (timeout)
+    # cuboid. With the old 12 mm touch sphere the episode pressed the edge with the capsule's
+    # side for 2 s, finger 0's sensor at 0 (timeout)
     from wbc.trifinger.reach import FingerReach
 
     scene = make_scene("cuboid")
@@ -285,9 +286,9 @@ def test_shaft_check_rejects_a_posture_whose_tip_capsule_side_meets_the_cuboid()
     assert np.isinf(reach.residuals(q0, 0, tips[0][None], box, shaft_check=True)[0])
     assert reach.residuals(q0, 2, tips[2][None], box, shaft_check=True)[0] < 1e-4
     assert reach.shaft_clearance(q0, 2, *box) >= 0.01 - 0.001
-    # MuJoCo: both tips 1 mm into their faces. Finger 0's capsule side is in the cuboid
-    # 12-13 mm from its tip centre (outside the 12 mm touch sphere) and its sensor reads 0;
-    # finger 2's reads the press
+    # MuJoCo: both tips 1 mm into their faces. Finger 0's capsule side is deeper in the
+    # cuboid's edge than its tip sphere is in the face, 12-13 mm from the tip centre: the
+    # grasp would hold it there, not at the planned contact
     targets = _tips(scene, q0)
     for f in (0, 2):
         local = (tips[f] - p) @ r
@@ -298,19 +299,20 @@ def test_shaft_check_rejects_a_posture_whose_tip_capsule_side_meets_the_cuboid()
     plant = MujocoPlant(scene)
     plant.reset(q)
     plant.set_object_pose("object", p, quat)
-    touch = [float(plant.true_state().sensors[f"fingertip{i}_touch"][0]) for i in range(3)]
-    assert touch[0] == 0.0 and touch[2] > 0.2, touch
     m, d = plant.model, plant.data
-    centre = _tips(scene, q)[0]
-    shaft = []
-    for c in d.contact[: d.ncon]:
-        bodies = {
-            mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, m.geom_bodyid[g])
-            for g in (c.geom1, c.geom2)
-        }
-        if bodies == {"finger_tip_link_0", "cuboid"}:
-            shaft.append(float(np.linalg.norm(c.pos - centre)))
-    assert max(shaft) > 0.012, shaft
+    centre = _tips(scene, q)
+    for f, name, side in ((0, "finger_tip_link_0", True), (2, "finger_tip_link_240", False)):
+        contacts = []  # (distance from the tip centre [m], penetration [m])
+        for c in d.contact[: d.ncon]:
+            bodies = {
+                mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, m.geom_bodyid[g])
+                for g in (c.geom1, c.geom2)
+            }
+            if bodies == {name, "cuboid"}:
+                contacts.append((float(np.linalg.norm(c.pos - centre[f])), -float(c.dist)))
+        deepest = max(contacts, key=lambda x: x[1])
+        assert (deepest[0] > 0.012) == side, contacts
+        assert deepest[1] > (0.002 if side else 0.0005), contacts
 
 
 def test_finger_reach_errors():

@@ -272,10 +272,12 @@ class TriFingerSystem:
         self.tips = self.home_tips.copy()
         #: level 4: fingertip reachability (IK from the current configuration) in the placement
         self.reach_check = True
-        #: the cuboid at level 4: the reach check also rejects a posture whose tip capsule
-        #: would meet the object with its side, outside the touch sensor (goal 75's second
-        #: Into pressed the cuboid's top edge with finger 0's shaft for 2 s, its sensor at 0)
-        self.shaft_check = self.cuboid_l4
+        #: the reach check also rejects a posture whose tip capsule would meet the object
+        #: with its side (goal 75's second Into pressed the cuboid's top edge with finger 0's
+        #: shaft for 2 s, outside the old 12 mm sensor sphere). Off: with the touch sensor on
+        #: the whole tip capsule (models/trifinger.py) it changed the cuboid's level 4 on the
+        #: fresh goals 60-99 by +0.0005 +- 0.017 (0.1685 -> 0.1689; benchmarks/README.md)
+        self.shaft_check = False
         self._finger_reach = FingerReach(model, self._tip_ids, tip_radius_m=self.ctrl.tip_radius)
         self._q = HOME_CONFIGURATION.copy()
         self._reach_now = None
