@@ -6,9 +6,9 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 import pytest
-from wbc.models.humanoid import ROBOT_NAMES, build_humanoid
 
 from wbc.errors import InvalidInput, ModelNotFound
+from wbc.models.humanoid import ROBOT_NAMES, build_humanoid
 
 RTOL = 1e-6
 

@@ -12,6 +12,8 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 import pytest
+
+from wbc.errors import InvalidInput, InvalidJoint
 from wbc.models import load
 from wbc.models.panda import (
     CONES,
@@ -23,8 +25,6 @@ from wbc.models.panda import (
     measure_penetration,
     solve_peg_tip_ik,
 )
-
-from wbc.errors import InvalidInput, InvalidJoint
 
 PEG_SIZES_MM = (25.0, 29.0, 29.5)  # 5, 1 and 0.5 mm clearance in the 30 mm hole
 RELATIVE_TOL = 1e-6

@@ -5,10 +5,10 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 import pytest
-from wbc.models.humanoid import build_humanoid
-from wbc.models.table import HANDLE_SITES, TABLE_BODY, add_table
 
 from wbc.errors import InvalidInput
+from wbc.models.humanoid import build_humanoid
+from wbc.models.table import HANDLE_SITES, TABLE_BODY, add_table
 
 TIMESTEP = 0.002  # [s]
 
