@@ -187,6 +187,21 @@ class Gains:
         speed = cls.object_speed_mps if level == 4 else 0.10
         return cls(object_integral_limit_ms=0.1, squeeze_force_N=0.8, object_speed_mps=speed)
 
+    @classmethod
+    def defaults(cls, level: int, elongated: bool = False) -> Gains:
+        """The gains :class:`~wbc.trifinger.fsm.TriFingerSystem` uses when given none: the
+        cuboid's (``elongated``, :meth:`cuboid`) at every level, else :meth:`level4` at level
+        4 and the class defaults at levels 1-3.
+
+        Raises:
+            InvalidInput: a level not in 1-4.
+        """
+        if level not in (1, 2, 3, 4):
+            raise InvalidInput(f"level must be 1, 2, 3 or 4, got {level!r}")
+        if elongated:
+            return cls.cuboid(level)
+        return cls.level4() if level == 4 else cls()
+
     def replace(self, **changes: float) -> Gains:
         """A copy with some values changed (unknown names raise, listing the valid ones)."""
         names = {f.name for f in fields(self)}

@@ -231,10 +231,8 @@ class TriFingerSystem:
         #: the cuboid at level 4: two fingers hang it from a hinge that leaves it in the goal
         #: orientation (:meth:`_cuboid_hinge`), else carry it there at the best yaw
         self.cuboid_l4 = elongated and self.level == 4
-        if gains is None and self.level == 4 and not elongated:
-            gains = Gains.level4()
-        elif gains is None and elongated:
-            gains = Gains.cuboid(self.level)
+        if gains is None:
+            gains = Gains.defaults(self.level, elongated)
         self.ctrl = TriFingerController(scene, mode, gains, dt=dt)
         # two point contacts cannot put a moment on the object about the line through them:
         # the cuboid's orientation command drops it at every level. Commanded, it set the

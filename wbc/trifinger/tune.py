@@ -9,6 +9,12 @@ Optuna storage URL works (``--storage postgresql://...``), so several processes 
 can work on one study (same ``--study-name``).
 
     python -m wbc.trifinger.tune --level 3 --trials 20
+    python -m wbc.trifinger.tune --object cuboid --level 4 --trials 40 --train-goals 16 \
+        --eval-first 100 --eval-goals 40 --episode-seconds 15 --json tune.json
+
+Every trial, and the held-out "before", starts from the gains the system uses by default for
+that object and level (:meth:`~wbc.trifinger.controller.Gains.defaults`); the first trial of
+a new study runs those defaults unchanged.
 
 Optuna is an optional dependency (``pip install wbc[tune]``), imported only when tuning.
 """
@@ -26,13 +32,17 @@ from wbc.errors import InvalidInput, WbcError
 
 from .benchmark import LEVELS, goal_set
 from .controller import Gains, GraspMode
-from .episode import EpisodeConfig, run_episode
+from .episode import EpisodeConfig, make_scene, run_episode
+from .grasp import is_elongated
 
 __all__ = [
     "MissingDependency",
+    "OBJECTS",
     "SEARCH_SPACE",
     "TuneResult",
+    "default_gains",
     "evaluate_gains",
+    "task_set",
     "tune",
     "main",
 ]
@@ -51,7 +61,12 @@ SEARCH_SPACE: dict[str, tuple[float, float, bool]] = {
     "min_normal_force_N": (0.1, 1.0, False),
     "squeeze_force_N": (0.5, 3.0, False),
     "touch_threshold_N": (0.05, 0.4, False),
+    "object_speed_mps": (0.05, 0.25, False),  # the object reference's mean speed
+    "rotation_speed_radps": (0.5, 3.0, False),  # its mean turn rate
 }
+
+#: objects of the scene (see :func:`~wbc.trifinger.episode.make_scene`)
+OBJECTS = ("cube", "cuboid")
 
 
 class MissingDependency(WbcError, ImportError):
@@ -98,6 +113,28 @@ class TuneResult:
     eval_costs_after: list[float] = field(default_factory=list)
 
 
+def _check_object(object_name: str) -> None:
+    if object_name not in OBJECTS:
+        raise InvalidInput(f"unknown object {object_name!r}; valid objects: {list(OBJECTS)}")
+
+
+def default_gains(level: int, object_name: str = "cube") -> Gains:
+    """The gains the system uses for ``object_name`` at ``level`` when given none."""
+    _check_object(object_name)
+    half = 0.5 * np.array(make_scene(object_name).params[f"{object_name}_size_m"])
+    return Gains.defaults(level, is_elongated(half))
+
+
+def task_set(level: int, n: int, *, split: str, first: int = 0, object_name: str = "cube"):
+    """Tasks ``first`` .. ``first + n - 1`` of ``split`` for ``object_name`` (its goals
+    sampled for its half sizes, as the benchmark example does)."""
+    _check_object(object_name)
+    if int(first) != first or first < 0:
+        raise InvalidInput(f"first must be an integer >= 0, got {first!r}")
+    half = 0.5 * np.array(make_scene(object_name).params[f"{object_name}_size_m"])
+    return goal_set(level, int(first) + n, split=split, half_sizes_m=half)[int(first) :]
+
+
 def evaluate_gains(
     gains: Gains,
     tasks,
@@ -105,9 +142,13 @@ def evaluate_gains(
     seconds: float,
     mode: GraspMode = GraspMode.QP,
     camera: str = "ideal",
+    object_name: str = "cube",
 ) -> list[float]:
     """Last-step cost [-] of one episode per task with ``gains`` (episodes stop once held)."""
-    config = EpisodeConfig(mode=mode, gains=gains, seconds=seconds, camera=camera, record=False)
+    _check_object(object_name)
+    config = EpisodeConfig(
+        object=object_name, mode=mode, gains=gains, seconds=seconds, camera=camera, record=False
+    )
     return [run_episode(task, config).cost for task in tasks]
 
 
@@ -124,6 +165,8 @@ def tune(
     mode: GraspMode = GraspMode.QP,
     camera: str = "ideal",
     params: list[str] | None = None,
+    object_name: str = "cube",
+    eval_first: int = 0,
 ) -> TuneResult:
     """Tune the gains of ``level`` on training goals; report the held-out cost.
 
@@ -138,9 +181,13 @@ def tune(
         seed: sampler seed.
         mode, camera: as in :class:`~wbc.trifinger.episode.EpisodeConfig`.
         params: the names of :data:`SEARCH_SPACE` to tune (default all).
+        object_name: ``"cube"`` or ``"cuboid"``; the study's default name says which.
+        eval_first: index of the first held-out evaluation goal (goals already used to
+            develop the controller can be skipped).
 
     Raises:
-        InvalidInput: bad level, counts or parameter names. MissingDependency: no optuna.
+        InvalidInput: bad level, object, counts or parameter names. MissingDependency: no
+            optuna.
     """
     if level not in LEVELS:
         raise InvalidInput(f"unknown level {level!r}; valid levels: {list(LEVELS)}")
@@ -151,19 +198,22 @@ def tune(
     bad = sorted(set(params) - set(SEARCH_SPACE))
     if bad:
         raise InvalidInput(f"unknown tuning parameters {bad}; valid: {sorted(SEARCH_SPACE)}")
+    base = default_gains(level, object_name)
+    run = dict(seconds=seconds, mode=mode, camera=camera, object_name=object_name)
+    train = task_set(level, n_train, split="train", object_name=object_name)
+    held_out = task_set(level, n_eval, split="eval", first=eval_first, object_name=object_name)
     optuna = _optuna()
     optuna.logging.set_verbosity(optuna.logging.WARNING)
-    train = goal_set(level, n_train, split="train")
-    held_out = goal_set(level, n_eval, split="eval")
     sampler, sampler_name = _sampler(optuna, seed)
+    prefix = "trifinger" if object_name == "cube" else f"trifinger-{object_name}"
     study = optuna.create_study(
-        study_name=study_name or f"trifinger-L{level}-{mode.value}",
+        study_name=study_name or f"{prefix}-L{level}-{mode.value}",
         storage=storage,
         sampler=sampler,
         direction="minimize",
         load_if_exists=True,
     )
-    defaults = asdict(Gains())
+    defaults = asdict(base)
     if not study.trials:
         study.enqueue_trial({name: defaults[name] for name in params})
 
@@ -172,17 +222,13 @@ def tune(
             name: trial.suggest_float(name, *SEARCH_SPACE[name][:2], log=SEARCH_SPACE[name][2])
             for name in params
         }
-        costs = evaluate_gains(
-            Gains().replace(**values), train, seconds=seconds, mode=mode, camera=camera
-        )
+        costs = evaluate_gains(base.replace(**values), train, **run)
         return float(np.mean(costs))
 
     study.optimize(objective, n_trials=int(n_trials))
     best = dict(study.best_params)
-    before = evaluate_gains(Gains(), held_out, seconds=seconds, mode=mode, camera=camera)
-    after = evaluate_gains(
-        Gains().replace(**best), held_out, seconds=seconds, mode=mode, camera=camera
-    )
+    before = evaluate_gains(base, held_out, **run)
+    after = evaluate_gains(base.replace(**best), held_out, **run)
     return TuneResult(
         float(np.mean(before)),
         float(np.mean(after)),
@@ -210,7 +256,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--grasp", default="qp", choices=[m.value for m in GraspMode])
     parser.add_argument("--camera-noise", action="store_true")
     parser.add_argument("--params", nargs="+", choices=sorted(SEARCH_SPACE))
+    parser.add_argument("--object", default="cube", choices=OBJECTS)
+    parser.add_argument(
+        "--eval-first", type=int, default=0, help="index of the first held-out goal"
+    )
+    parser.add_argument("--json", help="write the result (and the held-out costs) here")
     args = parser.parse_args(argv)
+    if args.eval_first < 0:
+        parser.error(f"--eval-first must be >= 0, got {args.eval_first}")
     result = tune(
         args.level,
         n_trials=args.trials,
@@ -223,13 +276,20 @@ def main(argv: list[str] | None = None) -> int:
         mode=GraspMode(args.grasp),
         camera="noisy" if args.camera_noise else "ideal",
         params=args.params,
+        object_name=args.object,
+        eval_first=args.eval_first,
     )
     print(
-        f"level {args.level}: held-out cost {result.cost_before:.5f} (default gains) -> "
+        f"{args.object} level {args.level}: held-out cost {result.cost_before:.5f} (default gains) -> "
         f"{result.cost_after:.5f} (tuned); {result.n_trials} trials, {result.sampler} sampler, "
         f"storage {result.storage}"
     )
     print(json.dumps(result.best_params, indent=2))
+    if args.json:
+        out = {"command": vars(args), **asdict(result)}
+        with open(args.json, "w") as fh:
+            json.dump(out, fh, indent=1)
+        print(f"json: {args.json}")
     return 0
 
 
