@@ -21,10 +21,12 @@ from pathlib import Path
 import numpy as np
 
 from wbc.bench import environment
+from wbc.errors import InvalidInput
 from wbc.trifinger.benchmark import LEVELS, PUBLISHED_COST, TARGET_COST, goal_set
-from wbc.trifinger.controller import GraspMode
+from wbc.trifinger.controller import Gains, GraspMode
 from wbc.trifinger.episode import EpisodeConfig, make_scene, run_episode
 from wbc.trifinger.fsm import ROTATION_STRATEGIES, STATES
+from wbc.trifinger.grasp import is_elongated
 
 
 def _progress(items, label: str):
@@ -113,6 +115,13 @@ def main(argv: list[str] | None = None) -> int:
         help="level 4: regrasp (one or two in-hand turns, put down in between; default), "
         "direct (one grasp, at most 1.8 rad) or decompose (flips / yaw steps with re-grasps)",
     )
+    parser.add_argument(
+        "--gains",
+        type=Path,
+        help="JSON of gain values replacing the defaults for the object and level: a flat "
+        '{"name": value} or the file `python -m wbc.trifinger.tune --json` writes (its '
+        "best_params)",
+    )
     parser.add_argument("--json", type=Path)
     parser.add_argument("--plots", type=Path)
     parser.add_argument("--video", type=Path, help="film the first episode (.mp4)")
@@ -135,6 +144,12 @@ def main(argv: list[str] | None = None) -> int:
     ran_on = environment()  # at the start: the commit of the code that runs
     scene = make_scene(args.object)
     half = 0.5 * np.array(scene.params[f"{args.object}_size_m"])
+    changes = _read_gains(parser, args.gains)
+    try:
+        for level in args.level:  # every name checked before any episode runs
+            _gains_for(level, half, changes)
+    except InvalidInput as exc:
+        parser.error(f"--gains {str(args.gains)!r}: {exc}")
     table = {}
     for level in args.level:
         tasks = goal_set(level, args.seed + args.episodes, half_sizes_m=half)[args.seed :]
@@ -145,6 +160,7 @@ def main(argv: list[str] | None = None) -> int:
             camera="noisy" if args.camera_noise else "ideal",
             stop_when_held=not args.full_episodes,
             rotation_strategy=args.l4_strategy,
+            gains=_gains_for(level, half, changes),
         )
         rows = []
         for k, task in enumerate(_progress(tasks, f"level {level}")):
@@ -195,6 +211,7 @@ def main(argv: list[str] | None = None) -> int:
             "object": args.object,
             "grasp": args.grasp,
             "camera": config.camera,
+            "gains": changes,
             "environment": ran_on,
             "levels": table,
         }
@@ -203,9 +220,31 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-def config_mu(config: EpisodeConfig) -> float:
-    from wbc.trifinger.controller import Gains
+def _read_gains(parser: argparse.ArgumentParser, path: Path | None) -> dict[str, float]:
+    """The gain changes in ``path`` (a flat dict, or a tune result's ``best_params``)."""
+    if path is None:
+        return {}
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        parser.error(f"--gains {str(path)!r}: {exc}")
+    if isinstance(data, dict) and isinstance(data.get("best_params"), dict):
+        data = data["best_params"]
+    if not isinstance(data, dict) or not all(
+        isinstance(v, (int, float)) and not isinstance(v, bool) for v in data.values()
+    ):
+        parser.error(f"--gains {str(path)!r}: expected a JSON object of name: number")
+    return {str(k): float(v) for k, v in data.items()}
 
+
+def _gains_for(level: int, half: np.ndarray, changes: dict[str, float]):
+    """The object's and level's default gains with ``changes``, or None (the defaults)."""
+    if not changes:
+        return None
+    return Gains.defaults(level, is_elongated(half)).replace(**changes)
+
+
+def config_mu(config: EpisodeConfig) -> float:
     return (config.gains or Gains()).friction_mu
 
 
