@@ -264,6 +264,47 @@ def test_plan_grasp_with_reach_at_the_arena_edge():
     assert n[0] @ n[1] == pytest.approx(-1.0)  # opposite faces
 
 
+def test_holding_torque_holds_the_finger_still_in_mujoco():
+    """g(q) - J^T F from Pinocchio keeps MuJoCo's finger at rest with F on its tip centre; the
+    same torque without the force term does not (the check can fail)."""
+    scene, reach = _finger_reach()
+    m = scene.mj_model
+    d = mujoco.MjData(m)
+    plant = MujocoPlant(scene)
+    q = HOME_CONFIGURATION.copy()
+    q[3:6] = [0.3, 0.6, -1.5]  # finger 1 reaching out and down
+    force = np.array([0.8, -0.3, -0.5])  # [N] on finger 1's tip (a squeeze and a load)
+    tau = np.concatenate(
+        [reach.holding_torque(q, i, force if i == 1 else np.zeros(3)) for i in range(3)]
+    )
+    tip_body = m.body(scene.frames["fingertip1"]).id
+    for with_force, expect_still in ((True, True), (False, False)):
+        plant.to_mujoco(q, np.zeros(9), d.qpos, d.qvel)
+        adr = m.jnt_qposadr[m.body_jntadr[m.body(scene.objects["object"]).id]]
+        d.qpos[adr : adr + 3] = [0.5, 0.5, 0.5]  # the object out of the way
+        mujoco.mj_forward(m, d)
+        d.qfrc_applied[:] = 0.0
+        d.qfrc_applied[:9] = tau
+        if with_force:
+            point = d.site("fingertip1").xpos.copy()
+            mujoco.mj_applyFT(m, d, force, np.zeros(3), point, tip_body, d.qfrc_applied)
+        mujoco.mj_forward(m, d)
+        assert d.ncon == 0
+        qacc = np.abs(d.qacc[3:6]).max()  # [rad/s^2]
+        assert (qacc < 1e-3) == expect_still, (with_force, d.qacc[3:6])
+    # a posture that needs more than HOLD_TORQUE_SHARE of a limit is out of reach
+    from wbc.trifinger.reach import HOLD_TORQUE_SHARE
+
+    assert HOLD_TORQUE_SHARE == pytest.approx(0.9)
+    box = (np.array([0.0, 0.0, 0.03]), np.eye(3), np.array([0.01, 0.04, 0.03]))
+    point = np.array([0.0, 0.045, 0.03])  # on the box's +y face (finger 0 reaches it)
+    for hold, out_of_reach in (((0.8, 0.1), False), ((50.0, 0.0), True), ((0.0, 50.0), True)):
+        res = reach.residuals(HOME_CONFIGURATION, 0, point[None], box, hold_force=hold)
+        assert bool(np.isinf(res[0])) == out_of_reach, hold
+    with pytest.raises(InvalidInput, match=r"hold_force must be two forces >= 0 \[N\], got \(-1"):
+        reach.residuals(HOME_CONFIGURATION, 0, point[None], box, hold_force=(-1.0, 0.0))
+
+
 def test_shaft_check_rejects_a_posture_whose_tip_capsule_side_meets_the_cuboid():
     # level-4 cuboid goal 75, its second Into (6.98 s): finger 0's planned tip centre 4 mm
     # below the top edge of a long face, reached with its tip capsule leaning over the

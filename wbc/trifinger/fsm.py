@@ -80,7 +80,7 @@ from wbc.fsm import State, StateMachine
 from wbc.models.trifinger import HOME_CONFIGURATION
 
 from .benchmark import Pose
-from .controller import Gains, GraspMode, TriFingerController
+from .controller import GRAVITY_MPS2, Gains, GraspMode, TriFingerController
 from .estimator import ObjectEstimator
 from .grasp import (
     GraspPlan,
@@ -276,6 +276,12 @@ class TriFingerSystem:
         #: the whole tip capsule (models/trifinger.py) it changed the cuboid's level 4 on the
         #: fresh goals 60-99 by +0.0005 +- 0.017 (0.1685 -> 0.1689; benchmarks/README.md)
         self.shaft_check = False
+        #: the cuboid's goal hinge at level 4: its fingers' postures at the goal pose are
+        #: also checked for the torque that holds it there (:data:`~wbc.trifinger.reach.
+        #: HOLD_TORQUE_SHARE` of the effort limits, the squeeze and half its weight at each
+        #: tip; goals 68 / 83 spent 28 / 34 % of their goal ticks with a holding joint at
+        #: its limit, and sagged or swung off)
+        self.hold_check = False
         self._finger_reach = FingerReach(model, self._tip_ids, tip_radius_m=self.ctrl.tip_radius)
         self._q = HOME_CONFIGURATION.copy()
         self._reach_now = None
@@ -598,9 +604,9 @@ class TriFingerSystem:
         reach = self._reach_now
         checks = [None]
         if reach is not None:
-            checks = [self._reach_fn(self.goal.position)]
+            checks = [self._reach_fn(self.goal.position, hold=True)]
             if self.goal_link_check:
-                checks.insert(0, self._reach_fn(self.goal.position, self.goal_rotation))
+                checks.insert(0, self._reach_fn(self.goal.position, self.goal_rotation, True))
         options = self._hinge_options(est.rotation, est.position, max_swing)
         for reach_at_goal in checks:
             for _, axis, offset in options:
@@ -794,11 +800,17 @@ class TriFingerSystem:
         foot = np.r_[centre[:2], self.estimator.estimate.position[2]]
         return Primitive(kind, foot, rotation, None, True)
 
-    def _reach_fn(self, position: np.ndarray | None = None, rotation: np.ndarray | None = None):
+    def _reach_fn(
+        self,
+        position: np.ndarray | None = None,
+        rotation: np.ndarray | None = None,
+        hold: bool = False,
+    ):
         """Level 4 and the cuboid: ``reach(finger, points)`` for :func:`plan_grasp` (IK from
         the current configuration; a posture whose lower link runs into the object, at
         ``position`` [m] in ``rotation`` (default: where it is, in its orientation now), is
-        out of reach), or None."""
+        out of reach; with ``hold`` and :attr:`hold_check`, so is one that cannot hold it
+        there, squeezed with the grasp's force and carrying half its weight), or None."""
         if not self.reach_check or (self.level != 4 and not self.cuboid_reach):
             return None
         est = self.estimator.estimate
@@ -807,12 +819,16 @@ class TriFingerSystem:
         box = (at.copy(), rot.copy(), self.ctrl.object_half_sizes)
         q = self._q.copy()
         cache: dict = {}
+        hold_force = None
+        if hold and self.hold_check:
+            weight = self.ctrl.object_mass * GRAVITY_MPS2
+            hold_force = (self.gains.squeeze_force_N, 0.5 * weight)
 
         def reach(i: int, points: np.ndarray) -> np.ndarray:
             key = (i, np.asarray(points, dtype=float).tobytes())
             if key not in cache:
                 cache[key] = self._finger_reach.residuals(
-                    q, i, points, box, shaft_check=self.shaft_check
+                    q, i, points, box, shaft_check=self.shaft_check, hold_force=hold_force
                 )
             return cache[key]
 

@@ -15,7 +15,14 @@ import pinocchio as pin
 
 from wbc.errors import InvalidInput, InvalidShape
 
-__all__ = ["FingerReach", "REACH_TOLERANCE_M", "LINK_RADIUS_M", "TIP_SHAFT_M", "SHAFT_MARGIN_M"]
+__all__ = [
+    "FingerReach",
+    "REACH_TOLERANCE_M",
+    "LINK_RADIUS_M",
+    "TIP_SHAFT_M",
+    "SHAFT_MARGIN_M",
+    "HOLD_TORQUE_SHARE",
+]
 
 #: a fingertip target is reachable when the IK ends within this of it [m]
 REACH_TOLERANCE_M = 0.004
@@ -35,6 +42,9 @@ _SHAFT_SAMPLES = 4
 #: Into that timed out on an unfelt shaft contact were planned at -1.1 / -1.6 / -1.6 /
 #: -2.8 mm, the felt ones at -1.1 mm and above (four below zero)
 SHAFT_MARGIN_M = 0.001
+#: with a holding force, a posture is out of reach when holding statically needs more than
+#: this share of a joint's effort limit (its own weight and the force at the tip) [-]
+HOLD_TORQUE_SHARE = 0.9
 
 
 class FingerReach:
@@ -75,6 +85,7 @@ class FingerReach:
         self.tip_radius_m = float(tip_radius_m)
         self.lower = model.lowerPositionLimit.copy()
         self.upper = model.upperPositionLimit.copy()
+        self.effort_limit = model.effortLimit.copy()
         names = [f"finger_middle_to_lower_joint_{a}" for a in (0, 120, 240)]
         self.knee_frame_ids = [model.getFrameId(n) for n in names]
         if any(k >= model.nframes for k in self.knee_frame_ids):
@@ -108,6 +119,20 @@ class FingerReach:
         local = (points - np.asarray(position, dtype=float)) @ np.asarray(rotation, dtype=float)
         outside = np.maximum(np.abs(local) - np.asarray(half_sizes, dtype=float), 0.0)
         return float(np.min(np.linalg.norm(outside, axis=1)))
+
+    def holding_torque(self, q: np.ndarray, finger: int, force_on_tip: np.ndarray) -> np.ndarray:
+        """(3,) joint torques [N·m] of ``finger`` that hold it still at ``q`` against gravity
+        and ``force_on_tip`` (3,) [N] (world axes) acting on its tip centre: g(q) − Jᵀ F."""
+        m, d = self.model, self.data
+        q = np.asarray(q, dtype=float)
+        gravity = pin.computeGeneralizedGravity(m, d, q)
+        pin.computeJointJacobians(m, d, q)
+        pin.updateFramePlacements(m, d)
+        lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        J = pin.getFrameJacobian(m, d, self.tip_frame_ids[finger], lwa)[
+            :3, 3 * finger : 3 * finger + 3
+        ]
+        return gravity[3 * finger : 3 * finger + 3] - J.T @ np.asarray(force_on_tip, dtype=float)
 
     def solve(self, q0: np.ndarray, targets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """IK of all three fingers at once (each finger on its own joints).
@@ -157,6 +182,7 @@ class FingerReach:
         obstacle=None,
         *,
         shaft_check: bool = False,
+        hold_force: tuple[float, float] | None = None,
     ) -> np.ndarray:
         """(k,) distance [m] the fingertip of ``finger`` stays from each of ``points`` (k, 3)
         after the IK from ``q0`` (the other fingers are not moved); ``inf`` where the lower
@@ -165,11 +191,16 @@ class FingerReach:
         the unsensed part of the tip capsule (:meth:`shaft_clearance`) comes within the tip
         radius minus :data:`SHAFT_MARGIN_M` of it: there the capsule's side would meet the
         box before the sensed tip does, and an Into would press on without its sensor
-        tripping.
+        tripping. With ``hold_force`` = ``(squeeze_N, load_N)`` and an obstacle, also where
+        holding the box there statically (the tip pressed on the nearest face with
+        ``squeeze_N`` and carrying ``load_N`` of its weight) needs more than
+        :data:`HOLD_TORQUE_SHARE` of a joint's effort limit (:meth:`holding_torque`).
 
         Raises:
-            InvalidInput: finger not 0, 1 or 2.
+            InvalidInput: finger not 0, 1 or 2, or a negative holding force.
         """
+        if hold_force is not None and not (min(hold_force) >= 0.0):
+            raise InvalidInput(f"hold_force must be two forces >= 0 [N], got {hold_force!r}")
         if finger not in (0, 1, 2):
             raise InvalidInput(f"finger must be 0, 1 or 2, got {finger!r}")
         points = np.atleast_2d(np.asarray(points, dtype=float))
@@ -189,4 +220,21 @@ class FingerReach:
                 self.shaft_clearance(q, finger, *obstacle) < self.tip_radius_m - SHAFT_MARGIN_M
             ):
                 out[k] = np.inf
+            elif hold_force is not None:
+                force = _force_on_tip(p, obstacle, *hold_force)
+                tau = self.holding_torque(q, finger, force)
+                limit = HOLD_TORQUE_SHARE * self.effort_limit[3 * finger : 3 * finger + 3]
+                if np.any(np.abs(tau) > limit):
+                    out[k] = np.inf
         return out
+
+
+def _force_on_tip(point, box, squeeze_N: float, load_N: float) -> np.ndarray:
+    """The force [N] a box ``(position, rotation, half_sizes)`` held at ``point`` puts on the
+    tip: ``squeeze_N`` along the outward normal of its face nearest the point (the face
+    pushes the tip back) and ``load_N`` of its weight straight down (3,)."""
+    position, rotation, half = (np.asarray(b, dtype=float) for b in box)
+    local = (np.asarray(point, dtype=float) - position) @ rotation
+    axis = int(np.argmax(np.abs(local) / half))
+    normal = rotation[:, axis] * np.sign(local[axis])
+    return squeeze_N * normal - np.array([0.0, 0.0, load_N])
