@@ -280,7 +280,9 @@ class TriFingerSystem:
         #: also checked for the torque that holds it there (:data:`~wbc.trifinger.reach.
         #: HOLD_TORQUE_SHARE` of the effort limits, the squeeze and half its weight at each
         #: tip; goals 68 / 83 spent 28 / 34 % of their goal ticks with a holding joint at
-        #: its limit, and sagged or swung off)
+        #: its limit, and sagged or swung off). Off: on the fresh goals 100-139 it changed
+        #: 3 of 40 plans and the mean by -0.0005 +- 0.004 (the saturation comes on the move,
+        #: with normal forces up to 1.3 N, not in the static hold it checks)
         self.hold_check = False
         self._finger_reach = FingerReach(model, self._tip_ids, tip_radius_m=self.ctrl.tip_radius)
         self._q = HOME_CONFIGURATION.copy()
