@@ -33,7 +33,8 @@ _LINK_SAMPLES = 12
 #: the tip's collision capsule: its axis runs this far from the tip centre up the tip frame's
 #: z axis (the plant's model, :mod:`models.trifinger`) [m]
 TIP_SHAFT_M = 0.0115
-#: the shaft's part outside the touch sensor's 12 mm sphere: axis points this far and more
+#: the shaft's part outside the old touch sensor's 12 mm sphere (before a0cbdc6; the sensor
+#: now covers the whole capsule, and the check is off by default): axis points this far and more
 #: above the tip centre (a 10 mm capsule's surface there is >= 12 mm from the centre) [m]
 _SHAFT_UNSENSED_FROM_M = 0.0066
 _SHAFT_SAMPLES = 4
@@ -111,7 +112,8 @@ class FingerReach:
         ``finger`` (from :data:`_SHAFT_UNSENSED_FROM_M` to :data:`TIP_SHAFT_M` above the tip
         centre, along the tip frame's z axis) to a box at ``position`` (3,) [m] with
         ``rotation`` (3, 3) and ``half_sizes`` (3,) [m], at configuration ``q``. Below the tip
-        radius, the capsule's side meets the box where the touch sensor does not feel it."""
+        radius, the capsule's side meets the box where the old 12 mm sensor sphere did not
+        feel it."""
         pin.framesForwardKinematics(self.model, self.data, np.asarray(q, dtype=float))
         tip = self.data.oMf[self.tip_frame_ids[finger]]
         h = np.linspace(_SHAFT_UNSENSED_FROM_M, TIP_SHAFT_M, _SHAFT_SAMPLES)
@@ -190,8 +192,8 @@ class FingerReach:
         rotation, half_sizes)`` (a box; None: no check), and with ``shaft_check`` also where
         the unsensed part of the tip capsule (:meth:`shaft_clearance`) comes within the tip
         radius minus :data:`SHAFT_MARGIN_M` of it: there the capsule's side would meet the
-        box before the sensed tip does, and an Into would press on without its sensor
-        tripping. With ``hold_force`` = ``(squeeze_N, load_N)`` and an obstacle, also where
+        box before the tip sphere does (with the old 12 mm sensor sphere an Into pressed on
+        unfelt there). With ``hold_force`` = ``(squeeze_N, load_N)`` and an obstacle, also where
         holding the box there statically (the tip pressed on the nearest face with
         ``squeeze_N`` and carrying ``load_N`` of its weight) needs more than
         :data:`HOLD_TORQUE_SHARE` of a joint's effort limit (:meth:`holding_torque`).
