@@ -410,9 +410,7 @@ def hinge_offset(
         raise InvalidInput(f"half_sizes must be 3 positive lengths [m], got {half_sizes!r}")
     if axis not in (0, 1, 2):
         raise InvalidInput(f"axis must be 0, 1 or 2 (a body axis), got {axis!r}")
-    if isinstance(max_share, bool) or not (
-        isinstance(max_share, Real) and 0.0 < max_share <= 1.0
-    ):
+    if isinstance(max_share, bool) or not (isinstance(max_share, Real) and 0.0 < max_share <= 1.0):
         raise InvalidInput(
             f"max_share must be in (0, 1] (a share of the face's half sizes), got {max_share!r}"
         )
