@@ -118,20 +118,23 @@ def _check_object(object_name: str) -> None:
         raise InvalidInput(f"unknown object {object_name!r}; valid objects: {list(OBJECTS)}")
 
 
+def _half_sizes(object_name: str) -> np.ndarray:
+    """Half sizes (3,) [m] of ``object_name`` in its scene (checked against :data:`OBJECTS`)."""
+    _check_object(object_name)
+    return 0.5 * np.array(make_scene(object_name).params[f"{object_name}_size_m"])
+
+
 def default_gains(level: int, object_name: str = "cube") -> Gains:
     """The gains the system uses for ``object_name`` at ``level`` when given none."""
-    _check_object(object_name)
-    half = 0.5 * np.array(make_scene(object_name).params[f"{object_name}_size_m"])
-    return Gains.defaults(level, is_elongated(half))
+    return Gains.defaults(level, is_elongated(_half_sizes(object_name)))
 
 
 def task_set(level: int, n: int, *, split: str, first: int = 0, object_name: str = "cube"):
     """Tasks ``first`` .. ``first + n - 1`` of ``split`` for ``object_name`` (its goals
     sampled for its half sizes, as the benchmark example does)."""
-    _check_object(object_name)
+    half = _half_sizes(object_name)
     if int(first) != first or first < 0:
         raise InvalidInput(f"first must be an integer >= 0, got {first!r}")
-    half = 0.5 * np.array(make_scene(object_name).params[f"{object_name}_size_m"])
     return goal_set(level, int(first) + n, split=split, half_sizes_m=half)[int(first) :]
 
 
