@@ -207,6 +207,76 @@ def test_cuboid_is_turned_on_the_carry_when_no_point_works_as_it_is():
     assert result.cost <= 0.002 and result.success, (result.cost, result.events)
 
 
+def test_plan_grasp_takes_the_faces_of_pair_axis():
+    """Two fingers with ``pair_axis``: the faces of that body axis (the cuboid's end faces,
+    axis 1), not the long faces; bad axes are refused with the valid choices named."""
+    from wbc.errors import InvalidInput
+
+    rotation = np.eye(3)
+    position = np.array([0.05, 0.0, 0.01])
+    long_faces = plan_grasp(CUBOID_HALF_M, position, rotation)
+    ends = plan_grasp(CUBOID_HALF_M, position, rotation, n_fingers=2, pair_axis=1)
+    assert np.all(np.abs(long_faces.normals_local[:, 0]) == 1.0)  # the default: ±x faces
+    assert np.all(np.abs(ends.normals_local[:, 1]) == 1.0)  # the end faces: ±y
+    np.testing.assert_allclose(np.abs(ends.points_local[:, 1]), CUBOID_HALF_M[1])
+    for bad, fingers in ((3, 2), (True, 2), (1.0, 2), (1, 3)):
+        with pytest.raises(InvalidInput, match="pair_axis"):
+            plan_grasp(CUBOID_HALF_M, position, rotation, n_fingers=fingers, pair_axis=bad)
+    with pytest.raises(InvalidInput, match=r"not vertical; vertical pairs: \[0, 1\]"):
+        plan_grasp(CUBOID_HALF_M, position, rotation, n_fingers=2, pair_axis=2)
+
+
+@pytest.mark.parametrize("level, goal", [(3, 21), (2, 31)])
+def test_cuboid_whose_long_faces_are_out_of_reach_is_slid_by_its_end_faces_first(level, goal):
+    """Held-out goals L3 21 (the cuboid lengthwise at the arena's -x edge) and L2 31 (across
+    it at +x): no pair of fingers reaches both long faces where it lies (a finger would reach
+    round to the far face), so no carry helps (before, Into timed out three times: 0.466 and
+    0.583). Two fingers on its end faces, reached here and at the intermediate point (forward
+    kinematics of the IK within 1 mm), slide it to a point near the centre from which a pair
+    reaches its long faces there and at the goal; off, the plan is the unreachable one."""
+    system, task, half = _cuboid_system(level, goal)
+    start, goal_p = task.start.position, task.goal.position
+    rotation = system.estimator.estimate.rotation
+    here = plan_grasp(
+        half,
+        start,
+        rotation,
+        tip_radius=system.ctrl.tip_radius,
+        reach=system._reach_now,
+        min_facing_cos=0.0,
+    )
+    assert here.unreachable > 0
+    assert system._cuboid_via(turns=True) is None
+    via = system._cuboid_slide_via()
+    assert via is not None
+    assert abs(via[2] - start[2]) < 1e-12 and np.linalg.norm(via[:2]) <= 0.08 + 1e-9
+    slide = system._two_finger_plan(start, via, system._reach_now, 0.02, pair_axis=1)
+    assert slide.unreachable == 0
+    assert np.all(np.abs(slide.normals_local[:, 1]) == 1.0)  # the end faces
+    for p in (start, via):
+        assert np.all(_reached_by_ik(system, slide.fingers, slide.tips_world(p, rotation)) < 1e-3)
+    then = system._two_finger_plan(via, goal_p, system._reach_fn(via))
+    assert then.unreachable == 0
+    system._make_primitives()
+    assert [p.kind for p in system.primitives] == ["centre", "goal"]
+    np.testing.assert_allclose(system.primitives[0].position, via)
+    system.cuboid_slide = False
+    system._make_primitives()
+    assert [p.kind for p in system.primitives] == ["goal"]
+
+
+def test_cuboid_slid_by_its_end_faces_reaches_the_goal():
+    """L3 goal 21 as an episode: slid to the intermediate point, put down, grasped by its
+    long faces and held at the goal within the level's target cost (0.002)."""
+    from wbc.trifinger.episode import EpisodeConfig, run_episode
+
+    _, task, _ = _cuboid_system(3, 21)
+    result = run_episode(task, EpisodeConfig(object="cuboid", seconds=15.0, record=False))
+    assert result.cost <= 0.002 and result.success, (result.cost, result.events)
+    states = [h.dst for h in result.history]
+    assert "place" in states  # the slide was put down before the goal grasp
+
+
 def test_plan_grasp_checks_the_goal_reach_in_the_goal_orientation():
     """``reach_at_goal`` gets the contacts at ``goal_position`` in ``goal_rotation`` (default:
     the orientation now, i.e. the contacts moved along with the object)."""

@@ -39,7 +39,10 @@ away from it); if no pair of fingers reaches both, it is first carried to an int
 point on the table (within 8 cm of the centre, least detour first) that a pair reaches from
 here, 2 cm past it too, and from which a pair reaches the goal; put down there, grasped again.
 If no point works with the cuboid turned as it is, it is turned about the vertical (30-90 deg,
-smallest first) on that carry: levels 1-3 leave its orientation free.
+smallest first) on that carry: levels 1-3 leave its orientation free. If no pair reaches its
+long faces where it lies (at the arena's edge a finger would reach round to the far face), two
+fingers on its end faces first slide it along the table to such a point (the ``"centre"``
+primitive, :attr:`TriFingerSystem.cuboid_slide`); put down there, grasped by its long faces.
 
 The cuboid at level 4 (everything gated on ``cuboid_l4``; the geometry in
 :mod:`wbc.trifinger.hinge`): two fingers hang it from a hinge that leaves it in the goal
@@ -183,6 +186,19 @@ _VIA_DONE_M = 0.02  # cuboid: the object this close to the last intermediate: no
 #: cuboid, levels 1-3: if no intermediate point works with the cuboid turned as it is, these
 #: turns about the vertical on the carry there are tried, smallest first [rad]
 _VIA_YAWS_RAD = np.radians([30.0, -30.0, 60.0, -60.0, 90.0, -90.0])
+_MAX_SLIDES = 2  # cuboid, levels 1-3: at most this many end-face slides planned [-]
+
+
+def _via_points(start: np.ndarray, goal: np.ndarray) -> list[np.ndarray]:
+    """Cuboid: the intermediate points [m] to try on the way from ``start`` to ``goal`` (the
+    grid of _VIA_STEP_M within _VIA_RADIUS_M of the arena centre, at the height of ``start``),
+    least detour first (nearer the centre on ties), at most _VIA_TRIES."""
+    g = np.arange(-_VIA_RADIUS_M, _VIA_RADIUS_M + 1e-9, _VIA_STEP_M)
+    xy = np.stack(np.meshgrid(g, g), axis=-1).reshape(-1, 2)
+    xy = xy[np.linalg.norm(xy, axis=1) <= _VIA_RADIUS_M + 1e-9]
+    detour = np.linalg.norm(xy - start[:2], axis=1) + np.linalg.norm(xy - goal[:2], axis=1)
+    order = np.argsort(detour + 1e-3 * np.linalg.norm(xy, axis=1))[:_VIA_TRIES]
+    return [np.r_[xy[k], start[2]] for k in order]
 
 
 def _quat_to_rotation(q: np.ndarray) -> np.ndarray:
@@ -303,6 +319,12 @@ class TriFingerSystem:
         #: (20-29 0.0181 -> 0.0585, 50-59 0.0301 -> 0.0413: it fired in grasps that held)
         self.cube_goal_reach = self.level == 4 and not elongated
         self._last_via: np.ndarray | None = None
+        #: the cuboid at levels 1-3 where no pair of fingers reaches its long faces (at the
+        #: arena's edge) and no carry helps: two fingers on its end faces first slide it
+        #: along the table to an intermediate point from which a pair reaches the long faces
+        #: there and at the goal (:meth:`_cuboid_slide_via`, the "centre" primitive)
+        self.cuboid_slide = True
+        self._slides = 0
         #: cuboid, levels 1-3: the turn about the vertical [rad] of the carry to ``_last_via``
         self._via_yaw = 0.0
         self._hinge_plan: GraspPlan | None = None
@@ -524,6 +546,12 @@ class TriFingerSystem:
                 turned = self._yawed(est.rotation, self._via_yaw)
                 self.primitives.insert(0, Primitive("carry", via, turned, None, True))
                 self._last_via = via
+            elif self.cuboid_reach and self.cuboid_slide and self._slides < _MAX_SLIDES:
+                via = self._cuboid_slide_via()
+                if via is not None:
+                    # no pair reaches its long faces here: slid by its end faces first
+                    self._slides += 1
+                    self.primitives.insert(0, Primitive("centre", via, est.rotation, None, True))
 
     def _cuboid_l4_primitives(self) -> None:
         """The cuboid at level 4: the goal hinge where it lies, else a roll first, else a
@@ -877,11 +905,12 @@ class TriFingerSystem:
         *,
         start_rotation: np.ndarray | None = None,
         end_rotation: np.ndarray | None = None,
+        pair_axis: int | None = None,
     ) -> GraspPlan:
         """The cuboid's placement at ``start`` [m] in ``start_rotation`` for a move to
         ``end`` [m] in ``end_rotation`` (both default: its orientation now), checked for
         reach at both (``reach`` at ``start``, a new one at ``end`` and ``margin_m`` past
-        it)."""
+        it); on the faces of body axis ``pair_axis`` (default the long faces)."""
         est_r = self.estimator.estimate.rotation
         return plan_grasp(
             self.ctrl.object_half_sizes,
@@ -893,6 +922,8 @@ class TriFingerSystem:
             reach_at_goal=self._reach_beyond(start, end, margin_m, end_rotation),
             goal_rotation=end_rotation,
             min_facing_cos=_FACING_COS,
+            n_fingers=2,
+            pair_axis=pair_axis,
         )
 
     def _carry_yaw(self, prim: Primitive) -> float:
@@ -950,16 +981,10 @@ class TriFingerSystem:
             return None
         if self._last_via is not None and np.linalg.norm(start - self._last_via) < _VIA_DONE_M:
             return None
-        g = np.arange(-_VIA_RADIUS_M, _VIA_RADIUS_M + 1e-9, _VIA_STEP_M)
-        xy = np.stack(np.meshgrid(g, g), axis=-1).reshape(-1, 2)
-        xy = xy[np.linalg.norm(xy, axis=1) <= _VIA_RADIUS_M + 1e-9]
-        detour = np.linalg.norm(xy - start[:2], axis=1) + np.linalg.norm(xy - goal[:2], axis=1)
-        order = np.argsort(detour + 1e-3 * np.linalg.norm(xy, axis=1))[:_VIA_TRIES]
         rotation = self.estimator.estimate.rotation
         for yaw in (0.0, *_VIA_YAWS_RAD) if turns else (0.0,):
             turned = None if yaw == 0.0 else self._yawed(rotation, yaw)  # None: as it is
-            for k in order:
-                via = np.r_[xy[k], start[2]]
+            for via in _via_points(start, goal):
                 first = self._two_finger_plan(start, via, reach, _VIA_MARGIN_M, end_rotation=turned)
                 if first.unreachable:
                     continue
@@ -973,6 +998,41 @@ class TriFingerSystem:
                 if second.unreachable == 0:
                     return via, float(yaw)
         return None
+
+    def _cuboid_slide_via(self) -> np.ndarray | None:
+        """Cuboid, levels 1-3: None if a pair of fingers reaches its long faces where it
+        lies; else the intermediate point [m] on the table (as in :meth:`_cuboid_via`) to
+        which a pair on its end faces slides it (reached here, there and _VIA_MARGIN_M past
+        it), and from which a pair on its long faces reaches it and the goal; None if there
+        is none."""
+        reach = self._reach_now
+        if reach is None:
+            return None
+        est = self.estimator.estimate
+        start = est.position.copy()
+        long_here = plan_grasp(
+            self.ctrl.object_half_sizes,
+            start,
+            est.rotation,
+            tip_radius=self.ctrl.tip_radius,
+            reach=reach,
+            min_facing_cos=_FACING_COS,
+        )
+        if long_here.unreachable == 0:
+            return None
+        goal = np.asarray(self.goal.position, dtype=float)
+        ends = self._end_axis()
+        for via in _via_points(start, goal):
+            slide = self._two_finger_plan(start, via, reach, _VIA_MARGIN_M, pair_axis=ends)
+            if slide.unreachable:
+                continue
+            if self._two_finger_plan(via, goal, self._reach_fn(via)).unreachable == 0:
+                return via
+        return None
+
+    def _end_axis(self) -> int:
+        """The body axis through the object's end faces (its longest)."""
+        return int(np.argmax(self.ctrl.object_half_sizes))
 
     def _needs_centring(self) -> bool:
         """Level 4: no three-finger placement is reachable at the object's pose and it lies
@@ -1098,7 +1158,7 @@ class TriFingerSystem:
             self.plan = self._hinge_plan  # the cuboid at level 4, hung from a hinge
         elif (self.cuboid_reach or self.cuboid_l4) and self._reach_now is not None:
             goal_p = prim.position  # the goal, or a carry's intermediate point
-            margin = _VIA_MARGIN_M if prim.kind == "carry" else 0.0
+            margin = _VIA_MARGIN_M if prim.kind in ("carry", "centre") else 0.0
             if self._carry_yaw(prim):
                 goal_r = prim.rotation  # turned on the carry
             reach_goal = self._reach_beyond(est.position, goal_p, margin, goal_r)
@@ -1117,6 +1177,7 @@ class TriFingerSystem:
                 turn=None if prim.axis is None else prim.rotation @ est.rotation.T,
                 final_rotation=prim.rotation if self._turn_aware_grasp() else None,
                 n_fingers=2 if prim.kind == "centre" else None,
+                pair_axis=self._end_axis() if prim.kind == "centre" and self.cuboid_reach else None,
                 reach=self._reach_now,
                 reach_at_goal=reach_goal,
                 goal_rotation=goal_r,

@@ -188,6 +188,7 @@ def plan_grasp(
     reach_at_goal: Callable[[int, np.ndarray], np.ndarray] | None = None,
     goal_rotation: np.ndarray | None = None,
     min_facing_cos: float | None = None,
+    pair_axis: int | None = None,
 ) -> GraspPlan:
     """Choose the faces and fingers of a grasp.
 
@@ -236,10 +237,14 @@ def plan_grasp(
             this with the direction towards a finger's side (where the object lies) is out of
             that finger's reach too (the IK alone lets a finger reach around the object to
             the far face, pushing it with the link).
+        pair_axis: two fingers only: the body axis (0, 1 or 2) whose two faces they take
+            (e.g. the cuboid's end faces, for sliding it along the table where no finger
+            reaches a long face); default the vertical pair of the largest area.
 
     Raises:
         InvalidInput: bad sizes or n_fingers, ``reach_at_goal`` without ``reach`` and
-            ``goal_position``.
+            ``goal_position``, a ``pair_axis`` not in (0, 1, 2) or with three fingers, or
+            whose faces are not vertical.
     """
     half = np.asarray(half_sizes, dtype=float)
     if half.shape != (3,) or not np.all(half > 0):
@@ -253,6 +258,16 @@ def plan_grasp(
         raise InvalidInput(
             f"hinge_height must be in [0, {_MAX_SHIFT}] (a fraction of the face's half height), "
             f"got {hinge_height!r}"
+        )
+    if pair_axis is not None and (
+        isinstance(pair_axis, bool)
+        or not isinstance(pair_axis, (int, np.integer))
+        or pair_axis not in (0, 1, 2)
+        or n_fingers != 2
+    ):
+        raise InvalidInput(
+            f"pair_axis must be 0, 1 or 2 (a body axis) with two fingers, got {pair_axis!r} "
+            f"with n_fingers={n_fingers}"
         )
     _check_reach_at_goal(reach, reach_at_goal, goal_position)
     position = np.asarray(position, dtype=float)
@@ -279,10 +294,18 @@ def plan_grasp(
         areas = {a: np.prod(np.delete(half, a)) for a, fs in pairs.items() if len(fs) == 2}
         if not areas:
             raise InvalidInput("no pair of opposite vertical faces: the object is not upright")
-        largest = max(areas.values())
-        # the largest pair; with ``reach`` every pair of that area (both pairs of a cube)
-        long_axes = [a for a, area in areas.items() if area >= largest * (1.0 - 1e-9)]
-        candidates += [pairs[a] for a in (long_axes if reach is not None else long_axes[:1])]
+        if pair_axis is not None:
+            if pair_axis not in areas:
+                raise InvalidInput(
+                    f"the faces of pair_axis={pair_axis} are not vertical; vertical pairs: "
+                    f"{sorted(int(a) for a in areas)}"
+                )
+            candidates.append(pairs[pair_axis])
+        else:
+            largest = max(areas.values())
+            # the largest pair; with ``reach`` every pair of that area (both pairs of a cube)
+            long_axes = [a for a, area in areas.items() if area >= largest * (1.0 - 1e-9)]
+            candidates += [pairs[a] for a in (long_axes if reach is not None else long_axes[:1])]
     elif rotation_axis is not None and abs(np.asarray(rotation_axis)[2]) < 0.5:
         ax = np.asarray(rotation_axis, dtype=float) / np.linalg.norm(rotation_axis)
         through = [f for f in vertical if abs(normals_w[f] @ ax) > 0.7]
