@@ -720,3 +720,71 @@ def test_level4_cuboid_far_goal_is_rolled_on_the_way_over_it():
     system._make_primitives()
     assert system.primitives[0].kind == "turn"
     assert np.all(np.isnan(system.primitives[0].position[:2]))
+
+
+def test_torque_margin_weights_grow_from_the_share_to_the_limit():
+    """The torque-margin cost's weights: 0 below ``torque_margin_share`` of a joint's effort
+    limit, ``torque_margin_weight`` · s² between (s from 0 at the share to 1 at the limit),
+    ``torque_margin_weight`` at and past the limit; zeros before the first tick."""
+    from wbc.trifinger.controller import TriFingerController
+    from wbc.trifinger.episode import make_scene
+
+    ctrl = TriFingerController(make_scene("cuboid"))
+    assert not ctrl.torque_margin  # off by default (an ablation)
+    limit = ctrl.robot.effort_limit
+    g = ctrl.gains
+    ratio = np.array([0.0, 0.5, 0.7, 0.85, 1.0, 1.2, -0.85, -1.0, 0.775])
+    expected = g.torque_margin_weight * np.array([0, 0, 0, 0.25, 1, 1, 0.25, 1, 0.0625])
+    np.testing.assert_allclose(ctrl.torque_margin_weights(ratio * limit), expected, atol=1e-12)
+    np.testing.assert_array_equal(ctrl.torque_margin_weights(None), np.zeros(9))
+
+
+def test_torque_margin_cost_lowers_the_torques_of_a_held_cuboid():
+    """In the cuboid's grasp QP (level-1 goal 0, held in Goal), the torque-margin task is on
+    and each tick's weights come from the torques of the tick before; solved with every
+    joint's last torque at its limit and a large weight, the torques come out smaller."""
+    from wbc.trifinger.benchmark import goal_set
+    from wbc.trifinger.episode import EpisodeConfig, make_scene, run_episode
+
+    scene = make_scene("cuboid")
+    task = goal_set(1, 1, half_sizes_m=0.5 * np.array(scene.params["cuboid_size_m"]))[0]
+    seen = {}
+
+    def turn_on(t, plant, system):
+        system.ctrl.torque_margin = True  # from the first tick (long before the grasp)
+        probe(t, plant, system)
+
+    def probe(t, plant, system):
+        ctrl = system.ctrl
+        before = seen.pop("tau", None)
+        seen["tau"] = system.result.tau.copy()
+        if "free" in seen or system.state != "goal" or t < 2.0:
+            return
+        assert ctrl.torque_task is not None
+        np.testing.assert_array_equal(ctrl.torque_task.weight, ctrl.torque_margin_weights(before))
+        state = plant.read()
+        seen["free"] = ctrl.solve(state.q, state.v, t).tau
+        ctrl.gains = ctrl.gains.replace(torque_margin_weight=1e3)
+        ctrl._last_tau = ctrl.robot.effort_limit.copy()
+        seen["loaded"] = ctrl.solve(state.q, state.v, t).tau
+        np.testing.assert_allclose(ctrl.torque_task.weight, np.full(9, 1e3))
+
+    run_episode(task, EpisodeConfig(object="cuboid", seconds=2.05, record=False), on_tick=turn_on)
+    assert "free" in seen, "the grasp did not close by 2.0 s"
+    assert np.linalg.norm(seen["loaded"]) < 0.9 * np.linalg.norm(seen["free"]), seen
+
+
+def test_torque_margin_share_outside_0_1_is_refused_before_anything_changes():
+    from wbc.errors import InvalidInput
+    from wbc.trifinger.controller import TriFingerController
+    from wbc.trifinger.episode import make_scene
+
+    ctrl = TriFingerController(make_scene("cuboid"))
+    ctrl.torque_margin = True
+    normals = np.array([[1.0, 0.0, 0.0], [-1.0, 0.0, 0.0]])
+    ctrl.grasp((0, 1), normals)
+    for bad in (1.0, -0.1):
+        ctrl.gains = ctrl.gains.replace(torque_margin_share=bad)
+        with pytest.raises(InvalidInput, match=r"torque_margin_share must be in \[0, 1\)"):
+            ctrl.grasp((1, 2), normals)
+        assert ctrl.fingers == (0, 1) and ctrl.torque_task is not None

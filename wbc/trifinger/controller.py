@@ -41,7 +41,13 @@ from wbc.errors import InvalidInput
 from wbc.grasp import grasp_matrix
 from wbc.pid import PID, ClippedIntegral, as_limit
 from wbc.result import SolveResult
-from wbc.tasks import ContactForceTask, FrameTask, ObjectWrenchTask, SqueezeForceTask
+from wbc.tasks import (
+    ContactForceTask,
+    FrameTask,
+    ObjectWrenchTask,
+    SqueezeForceTask,
+    TorqueTask,
+)
 from wbc.tasks.base import Task
 from wbc.trifinger.grasp import is_elongated
 from wbc.trifinger.hinge import swing_gains, swing_state
@@ -139,6 +145,12 @@ class Gains:
     object_speed_mps: float = 0.15  #: speed of the object reference trajectory
     tip_speed_mps: float = 0.4  #: speed of the free fingertip trajectories
     rotation_speed_radps: float = 1.5  #: speed of the orientation reference
+    #: the cuboid's grasp (:attr:`TriFingerController.torque_margin`): a cost on each joint
+    #: torque near its effort limit, weight torque_margin_weight · s² with s = (|τ|/τ_max −
+    #: torque_margin_share) / (1 − torque_margin_share) from the last tick's torque, 0 below
+    #: the share [1/(N·m)²; -]
+    torque_margin_weight: float = 10.0
+    torque_margin_share: float = 0.7
 
     @classmethod
     def level4(cls) -> Gains:
@@ -467,6 +479,18 @@ class TriFingerController:
         self._swing_rest: tuple[float, float] | None = None  # (θ [rad], t [s])
         #: the last commanded object wrench [N; N·m] (world, about the object centre)
         self.wrench_command = np.zeros(6)
+        #: QP grasps: a torque cost that grows as a joint nears its effort limit
+        #: (``gains.torque_margin_weight`` / ``torque_margin_share``; default off). For the
+        #: cuboid, whose fingers hold it far from their bases: at a torque limit the QP cannot
+        #: realise the object wrench (at level 4, 6 of the 20 goals of 60-99 above 0.1 spent
+        #: over 5 % of their hold with a joint at its limit). Measured at level 4 on goals
+        #: 60-99 (threshold a gain of 0.03): weight 10 from 0.7 of the limit 0.1685 -> 0.1630
+        #: (paired -0.006 +- 0.015; 60-79 -0.029, 80-99 +0.018), weight 100 from 0.6
+        #: 0.2044 (+0.036 +- 0.019). The episodes are chaotic here: goal 62 ended at 0.076
+        #: or 0.439 with the same cost and initial weights of 1e-12 or 0
+        self.torque_margin = False
+        self.torque_task: TorqueTask | None = None
+        self._last_tau: np.ndarray | None = None
         self._set_tip_gains(g.tip_kp, g.tip_kd)
 
     # ------------------------------------------------------------------ structure
@@ -483,6 +507,7 @@ class TriFingerController:
             self.wbc.remove_task(task.name)
         self._force_tasks = []
         self.wrench_task = self.squeeze_task = self.coupling_task = None
+        self.torque_task = None
         for task in self.tip_tasks:
             task.set_weight(self.gains.tip_weight)
         for i in self.fingers:
@@ -494,9 +519,18 @@ class TriFingerController:
         self, fingers: tuple[int, ...], normals_world: np.ndarray, *, keep_integrals: bool = False
     ) -> None:
         """Activate the contacts of ``fingers`` with outward face normals (n, 3) (world).
-        The error integrals of the object command start from zero unless ``keep_integrals``."""
-        self.release()
+        The error integrals of the object command start from zero unless ``keep_integrals``.
+
+        Raises:
+            InvalidInput: ``gains.torque_margin_share`` not in [0, 1) (nothing changed).
+        """
         g = self.gains
+        if not 0.0 <= g.torque_margin_share < 1.0:
+            raise InvalidInput(
+                "gains.torque_margin_share must be in [0, 1) (a share of the effort limits), "
+                f"got {g.torque_margin_share!r}"
+            )
+        self.release()
         for i, n in zip(fingers, normals_world, strict=True):
             self.contacts[i].set_normal(n)
             self.contacts[i].min_normal_force = g.min_normal_force_N
@@ -511,6 +545,12 @@ class TriFingerController:
                 "squeeze", names, normal_force=g.squeeze_force_N, weight=g.squeeze_weight
             )
             self._force_tasks = [self.wrench_task, self.squeeze_task]
+            if self.torque_margin and g.torque_margin_weight > 0.0:
+                # weights from the last tick's torques, set in solve()
+                self.torque_task = TorqueTask(
+                    "torque_margin", self.robot, weight=np.zeros(self.robot.na)
+                )
+                self._force_tasks.append(self.torque_task)
         else:
             self._force_tasks = [
                 ContactForceTask(f"push{i}", n) for i, n in zip(fingers, names, strict=True)
@@ -755,7 +795,24 @@ class TriFingerController:
 
     def solve(self, q: np.ndarray, v: np.ndarray, t: float) -> SolveResult:
         """One QP: joint torques (9,) [N·m] in ``result.tau`` (always finite)."""
-        return self.wbc.solve(q, v, t)
+        if self.torque_task is not None:
+            self.torque_task.set_weight(self.torque_margin_weights(self._last_tau))
+        result = self.wbc.solve(q, v, t)
+        self._last_tau = result.tau
+        return result
+
+    def torque_margin_weights(self, tau: np.ndarray | None) -> np.ndarray:
+        """The per-joint weights (na,) [1/(N·m)²] of the torque-margin cost for torques
+        ``tau`` (na,) [N·m] (zeros for None): ``torque_margin_weight`` · s², s = (|τ|/τ_max −
+        share) / (1 − share) clipped to [0, 1]."""
+        na = self.robot.na
+        if tau is None:
+            return np.zeros(na)
+        g = self.gains
+        share = g.torque_margin_share
+        ratio = np.abs(tau) / self.robot.effort_limit
+        s = np.clip((ratio - share) / (1.0 - share), 0.0, 1.0)
+        return g.torque_margin_weight * s * s
 
     def realised_wrench(self, result: SolveResult, center: np.ndarray) -> np.ndarray:
         """``−G λ`` (6,) of a solution: the wrench its contact forces put on the object about
