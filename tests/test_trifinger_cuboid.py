@@ -277,6 +277,21 @@ def test_cuboid_slid_by_its_end_faces_reaches_the_goal():
     assert "place" in states  # the slide was put down before the goal grasp
 
 
+def test_cuboid_hung_over_its_goal_on_the_table_is_set_down():
+    """L1 goal 54: carried to its goal on the table, the cuboid hung ~14 deg tilted from the
+    two-finger hinge with an edge on the table and its centre 2 mm up (0.0124 at 15 s before).
+    Set down there and let go (state rest), it falls flat 4.5 mm off; seen off the goal, it is
+    grasped again and held flat at the goal within the level's target cost (0.005)."""
+    from wbc.trifinger.episode import EpisodeConfig, run_episode
+
+    system, task, _ = _cuboid_system(1, 54)
+    assert system.set_down
+    result = run_episode(task, EpisodeConfig(object="cuboid", seconds=15.0, record=False))
+    moves = [(h.src, h.dst, h.reason) for h in result.history]
+    assert ("place", "rest", "set down at the goal") in moves, moves
+    assert result.cost <= 0.005 and result.success, (result.cost, moves)
+
+
 def test_plan_grasp_checks_the_goal_reach_in_the_goal_orientation():
     """``reach_at_goal`` gets the contacts at ``goal_position`` in ``goal_rotation`` (default:
     the orientation now, i.e. the contacts moved along with the object)."""

@@ -10,6 +10,9 @@
 * **Goal**: the object follows a reference from its pose to the primitive's goal pose.
 * **Place** (between the primitives of a rotation decomposition): the object goes down to the
   table, the fingers let go, and the machine starts over at Reset for the next primitive.
+* **Rest** (the cuboid at levels 1-3, a goal on the table, :attr:`TriFingerSystem.set_down`):
+  hung over its goal with an edge on the table, it was set down (Place) and let go; the
+  fingers go home and stay there until the camera sees it off the goal (then Reset).
 
 Level 4 (``rotation_strategy``): ``"regrasp"`` (the default) turns the object in one grasp
 along the geodesic when that turn is at most ``max_in_hand_rad``; a larger rotation goes through
@@ -127,7 +130,7 @@ from .reach import FingerReach
 
 __all__ = ["TriFingerSystem", "STATES", "ROTATION_STRATEGIES"]
 
-STATES = ("reset", "align", "lower", "into", "goal", "place")
+STATES = ("reset", "align", "lower", "into", "goal", "place", "rest")
 #: level 4: "regrasp" (one or two in-hand turns through a face-up intermediate, put down in
 #: between, :func:`regrasp_rotation`), "direct" (one grasp, at most max_in_hand_rad along the
 #: geodesic) or "decompose" (flips and yaw steps of at most 90 deg with re-grasps,
@@ -187,6 +190,17 @@ _VIA_DONE_M = 0.02  # cuboid: the object this close to the last intermediate: no
 #: turns about the vertical on the carry there are tried, smallest first [rad]
 _VIA_YAWS_RAD = np.radians([30.0, -30.0, 60.0, -60.0, 90.0, -90.0])
 _MAX_SLIDES = 2  # cuboid, levels 1-3: at most this many end-face slides planned [-]
+# cuboid, levels 1-3, a goal on the table (its centre within _ON_TABLE_M of resting height):
+# hung above it (centre _SET_DOWN_Z_M or more up) within _SET_DOWN_XY_M of the goal for
+# _SET_DOWN_WAIT_S once the reference is there: set down and let go; resting there, the
+# fingers stay home until the camera sees it more than _REST_OFF_M off the goal for
+# _REST_OFF_S (the noisy camera's filtered estimate of a resting object wanders ~1-2 mm)
+_ON_TABLE_M = 0.001  # [m]
+_SET_DOWN_XY_M = 0.0025  # [m]
+_SET_DOWN_Z_M = 0.0004  # [m]
+_SET_DOWN_WAIT_S = 0.3  # [s]
+_REST_OFF_M = 0.003  # [m]
+_REST_OFF_S = 0.5  # [s]
 
 
 def _via_points(start: np.ndarray, goal: np.ndarray) -> list[np.ndarray]:
@@ -325,6 +339,15 @@ class TriFingerSystem:
         #: there and at the goal (:meth:`_cuboid_slide_via`, the "centre" primitive)
         self.cuboid_slide = True
         self._slides = 0
+        #: the cuboid at levels 1-3, a goal on the table: hung from the two-finger hinge a few
+        #: degrees tilted with an edge on the table (its centre 0.5-2 mm up, a cost of
+        #: 0.003-0.01 at level 1), it is set down there and let go (state ``"rest"``: the
+        #: fingers home, back to Reset if it is seen off the goal)
+        self.set_down = True
+        self._goal_on_table = False
+        self._setting_down = False
+        self._hung_since: float | None = None
+        self._off_since: float | None = None
         #: cuboid, levels 1-3: the turn about the vertical [rad] of the carry to ``_last_via``
         self._via_yaw = 0.0
         self._hinge_plan: GraspPlan | None = None
@@ -423,6 +446,7 @@ class TriFingerSystem:
             "into": State(2.0, on_enter=self._enter_into, on_update=self._update_into),
             "goal": State(None, on_enter=self._enter_goal, on_update=self._update_goal),
             "place": State(4.0, on_enter=self._enter_place, on_update=self._update_goal),
+            "rest": State(None, on_enter=self._enter_reset, on_update=self._update_free),
         }
         self.fsm = StateMachine(s, "reset")
         self.fsm.add_transition("reset", "align", self._reset_done, reason="fingers up")
@@ -430,7 +454,9 @@ class TriFingerSystem:
         self.fsm.add_transition("lower", "into", self._traj_done, reason="at the faces")
         self.fsm.add_transition("into", "goal", self._closed, reason="sensors tripped")
         self.fsm.add_transition("goal", "place", self._primitive_done, reason="primitive done")
+        self.fsm.add_transition("place", "rest", self._set_down_done, reason="set down at the goal")
         self.fsm.add_transition("place", "reset", self._placed, reason="placed")
+        self.fsm.add_transition("rest", "reset", self._off_goal, reason="moved off the goal")
 
     # ------------------------------------------------------------------ per tick
     def step(self, t: float, q: np.ndarray, v: np.ndarray, sensors: dict, camera) -> np.ndarray:
@@ -1326,6 +1352,15 @@ class TriFingerSystem:
             self._ref = PivotReference(
                 point, axis, angle, est.position, est.rotation, self.t, pivot_s, self._ref
             )
+        rest = float(np.abs(rotation[2]) @ self.ctrl.object_half_sizes)
+        self._goal_on_table = (
+            self.set_down
+            and self.cuboid_reach
+            and prim.kind == "goal"
+            and position[2] <= rest + _ON_TABLE_M
+        )
+        self._setting_down = False
+        self._hung_since = self._off_since = None
         self._last_touch_t = self.t
         self._held_since = None
         self._fallback_run = 0
@@ -1534,12 +1569,45 @@ class TriFingerSystem:
         self.ctrl.add_finger(k, est.rotation @ normal_local)
         self.events.append(f"{self.t:.3f} s: finger {k} joins the grasp")
 
+    def _hung_over_goal(self) -> bool:
+        """Cuboid, levels 1-3 (:attr:`set_down`): the reference at a goal on the table, the
+        object within _SET_DOWN_XY_M of it and _SET_DOWN_Z_M or more above it, for
+        _SET_DOWN_WAIT_S."""
+        if not (self._goal_on_table and self._ref.done(self.t)):
+            return False
+        err = self.estimator.estimate.position - np.asarray(self.goal.position, dtype=float)
+        hung = float(np.linalg.norm(err[:2])) < _SET_DOWN_XY_M and err[2] > _SET_DOWN_Z_M
+        if not hung:
+            self._hung_since = None
+            return False
+        if self._hung_since is None:
+            self._hung_since = self.t
+        return self.t - self._hung_since >= _SET_DOWN_WAIT_S
+
+    def _set_down_done(self, _ctx=None) -> bool:
+        return self._setting_down and self._placed()
+
+    def _off_goal(self, _ctx=None) -> bool:
+        """State rest: the way home as in Reset; True once the camera has seen the object
+        more than _REST_OFF_M from the goal for _REST_OFF_S."""
+        self._reset_done()  # the retreat from the faces, then home
+        err = self.estimator.estimate.position - np.asarray(self.goal.position, dtype=float)
+        if np.linalg.norm(err) <= _REST_OFF_M:
+            self._off_since = None
+            return False
+        if self._off_since is None:
+            self._off_since = self.t
+        return self.t - self._off_since >= _REST_OFF_S
+
     def _primitive_done(self, _ctx=None) -> bool:
         # a placed primitive (flip or yaw step) ends as soon as the object is within
         # _TURN_DONE_RAD of its orientation (in the plant the object can turn ahead of the
         # reference; holding on would carry it past), or on a timeout
         prim = self._current_primitive()
         if not prim.place:
+            if self._hung_over_goal():
+                self._setting_down = True
+                return True
             return False
         est = self.estimator.estimate
         err = np.linalg.norm(pin.log3(prim.rotation @ est.rotation.T))
@@ -1564,7 +1632,13 @@ class TriFingerSystem:
         # put it down with the face that is up now (snap to the nearest face-up orientation)
         down = est.position.copy()
         rotation = prim.rotation
-        if self.level == 4 and not self.cuboid_l4:
+        if self._setting_down:
+            # the cuboid hung over its goal on the table: down to resting height, as it is
+            # turned (let go there, it falls flat from the edge it stands on)
+            rotation = est.rotation
+            half_z = float(np.abs(level_rotation(est.rotation)[2]) @ self.ctrl.object_half_sizes)
+            down[2] = half_z
+        elif self.level == 4 and not self.cuboid_l4:
             # level 4: onto the table, the target a little inside it (the object ends resting
             # flat on its face, pressed down, instead of hanging a few mm above the table on a
             # corner: let go there, it lands on an edge and rolls onto the next face)
