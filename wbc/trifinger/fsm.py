@@ -203,6 +203,25 @@ _REST_OFF_M = 0.003  # [m]
 _REST_OFF_S = 0.5  # [s]
 
 
+class _Sustained:
+    """True once a condition has held for ``seconds`` [s] without a break."""
+
+    def __init__(self, seconds: float):
+        self.seconds = float(seconds)
+        self.since: float | None = None
+
+    def reset(self) -> None:
+        self.since = None
+
+    def __call__(self, t: float, condition: bool) -> bool:
+        if not condition:
+            self.since = None
+            return False
+        if self.since is None:
+            self.since = t
+        return t - self.since >= self.seconds
+
+
 def _via_points(start: np.ndarray, goal: np.ndarray) -> list[np.ndarray]:
     """Cuboid: the intermediate points [m] to try on the way from ``start`` to ``goal`` (the
     grid of _VIA_STEP_M within _VIA_RADIUS_M of the arena centre, at the height of ``start``),
@@ -346,8 +365,8 @@ class TriFingerSystem:
         self.set_down = True
         self._goal_on_table = False
         self._setting_down = False
-        self._hung_since: float | None = None
-        self._off_since: float | None = None
+        self._hung = _Sustained(_SET_DOWN_WAIT_S)
+        self._off = _Sustained(_REST_OFF_S)
         #: cuboid, levels 1-3: the turn about the vertical [rad] of the carry to ``_last_via``
         self._via_yaw = 0.0
         self._hinge_plan: GraspPlan | None = None
@@ -1360,7 +1379,8 @@ class TriFingerSystem:
             and position[2] <= rest + _ON_TABLE_M
         )
         self._setting_down = False
-        self._hung_since = self._off_since = None
+        self._hung.reset()
+        self._off.reset()
         self._last_touch_t = self.t
         self._held_since = None
         self._fallback_run = 0
@@ -1577,12 +1597,7 @@ class TriFingerSystem:
             return False
         err = self.estimator.estimate.position - np.asarray(self.goal.position, dtype=float)
         hung = float(np.linalg.norm(err[:2])) < _SET_DOWN_XY_M and err[2] > _SET_DOWN_Z_M
-        if not hung:
-            self._hung_since = None
-            return False
-        if self._hung_since is None:
-            self._hung_since = self.t
-        return self.t - self._hung_since >= _SET_DOWN_WAIT_S
+        return self._hung(self.t, hung)
 
     def _set_down_done(self, _ctx=None) -> bool:
         return self._setting_down and self._placed()
@@ -1592,12 +1607,7 @@ class TriFingerSystem:
         more than _REST_OFF_M from the goal for _REST_OFF_S."""
         self._reset_done()  # the retreat from the faces, then home
         err = self.estimator.estimate.position - np.asarray(self.goal.position, dtype=float)
-        if np.linalg.norm(err) <= _REST_OFF_M:
-            self._off_since = None
-            return False
-        if self._off_since is None:
-            self._off_since = self.t
-        return self.t - self._off_since >= _REST_OFF_S
+        return self._off(self.t, bool(np.linalg.norm(err) > _REST_OFF_M))
 
     def _primitive_done(self, _ctx=None) -> bool:
         # a placed primitive (flip or yaw step) ends as soon as the object is within
