@@ -292,6 +292,18 @@ def test_cuboid_hung_over_its_goal_on_the_table_is_set_down():
     assert result.cost <= 0.005 and result.success, (result.cost, moves)
 
 
+def test_cuboid_held_in_the_air_at_levels_1_3_has_its_swing_damped():
+    """Held-out L2 goal 29 (the goal 8 cm up): without the swing damping the cuboid kept
+    swinging about the hinge line (±20 deg, its centre ±3 mm) to the end (0.0064); with it
+    (on at levels 1-3) it is held within the level's target cost (0.001)."""
+    from wbc.trifinger.episode import EpisodeConfig, run_episode
+
+    system, task, _ = _cuboid_system(2, 29)
+    assert system.swing_damping
+    result = run_episode(task, EpisodeConfig(object="cuboid", seconds=15.0, record=False))
+    assert result.cost <= 0.001 and result.success, (result.cost, result.events)
+
+
 def test_plan_grasp_checks_the_goal_reach_in_the_goal_orientation():
     """``reach_at_goal`` gets the contacts at ``goal_position`` in ``goal_rotation`` (default:
     the orientation now, i.e. the contacts moved along with the object)."""
@@ -803,3 +815,20 @@ def test_torque_margin_share_outside_0_1_is_refused_before_anything_changes():
         with pytest.raises(InvalidInput, match=r"torque_margin_share must be in \[0, 1\)"):
             ctrl.grasp((1, 2), normals)
         assert ctrl.fingers == (0, 1) and ctrl.torque_task is not None
+
+
+def test_estimator_camera_fresh_is_the_age_of_the_last_sample():
+    """``camera_fresh``: the last camera sample at most ``roll_max_age_s`` (20 ms) old at the
+    last update; the noisy camera's samples are 90 ms late, so its swing is never damped."""
+    est = ObjectEstimator(roll_max_age_s=0.02)
+    tips, vel = np.zeros((3, 3)), np.zeros((3, 3))
+    pose = (np.array([0.0, 0.0, 0.01]), np.array([1.0, 0.0, 0.0, 0.0]))
+    assert not est.camera_fresh  # no sample yet
+    est.update(1.0, (*pose, 1.0), tips, vel)
+    assert est.camera_fresh
+    est.update(1.015, (*pose, 1.0), tips, vel)
+    assert est.camera_fresh
+    est.update(1.025, (*pose, 1.0), tips, vel)
+    assert not est.camera_fresh
+    est.update(1.1, (*pose, 1.01), tips, vel)  # a new sample, 90 ms late
+    assert not est.camera_fresh

@@ -115,6 +115,7 @@ class ObjectEstimator:
 
     def reset(self) -> None:
         self._stamp = -np.inf
+        self._t = -np.inf  # the time of the last update [s]
         self._history: deque[tuple[float, np.ndarray, np.ndarray]] = deque()
         self._fingers: tuple[int, ...] = ()
         self._free_p: np.ndarray | None = None
@@ -163,6 +164,13 @@ class ObjectEstimator:
     def grasped(self) -> bool:
         return bool(self._fingers)
 
+    @property
+    def camera_fresh(self) -> bool:
+        """The last camera sample is at most ``roll_max_age_s`` old (now minus its capture
+        time, as of the last :meth:`update`): fresh enough to see the turn about the line
+        between two fingertips."""
+        return self._t - self._stamp <= self.roll_max_age_s
+
     def update(
         self,
         t: float,
@@ -173,6 +181,7 @@ class ObjectEstimator:
         """The estimate at time ``t`` [s] from the camera output ``(position, quat wxyz, stamp)``
         and the fingertip positions (3, 3) [m] and velocities (3, 3) [m/s]."""
         p_cam, q_cam, stamp = camera
+        self._t = float(t)
         new = stamp > self._stamp
         k = self.filter_gain
         if new:

@@ -406,8 +406,14 @@ class TriFingerSystem:
         #: ~1 s), but the cuboid then rests where the contacts' friction holds it, and on the
         #: 20 level-4 goals (v5 code, mean 0.0585) it was 0.0807 (swing regulated to straight
         #: down; goal 18 dropped 0.051 -> 0.40, goal 0 0.008 -> 0.072, goal 3 0.031 -> 0.011),
-        #: 0.0678 with the nudge off too; at 2d3678d (0.0590), regulated to its 1 s mean: 0.0727
-        self.swing_damping = False
+        #: 0.0678 with the nudge off too; at 2d3678d (0.0590), regulated to its 1 s mean: 0.0727.
+        #: On at levels 1-3 (the cuboid held at its goal, no nudge there): at level 2 (the goal
+        #: in the air) the cuboid kept swinging ±20 deg about the line with its centre ±3 mm
+        #: (held-out goal 29: 0.0064); held-out goals 20-39 0.0015 -> 0.0006, goals 0-19
+        #: 0.0008 -> 0.0006. Only with a fresh camera sample (the swing's angle and rate come
+        #: from the camera, which two fingertips cannot replace): with the noisy camera (90 ms
+        #: late) the damping drove the swing, level 2 on goals 0-19 0.0051 -> 0.21
+        self.swing_damping = self.cuboid_reach
         #: the cuboid at level 4, a goal hinge that swings it far as it leaves the table: turn
         #: it up about its far bottom edge first (:meth:`_pivot`), and allow hinges with a
         #: swing up to PIVOT_MAX_SWING_RAD. Lifted at once, L4 goal 51's 77-deg hinge swung
@@ -1428,8 +1434,9 @@ class TriFingerSystem:
         # off the table and rolls, which the swing model does not know), but not once a
         # nudging tip comes onto a face (a stop the model does not know either)
         self.ctrl.swing_damping = (
-            self.cuboid_l4
+            (self.cuboid_l4 or self.cuboid_reach)
             and self.swing_damping
+            and self.estimator.camera_fresh
             and self._current_primitive().kind == "goal"
             and self._ref.done(self.t)
             and (self._nudge is None or not self._nudge.on_face)
