@@ -145,10 +145,10 @@ class Gains:
     object_speed_mps: float = 0.15  #: speed of the object reference trajectory
     tip_speed_mps: float = 0.4  #: speed of the free fingertip trajectories
     rotation_speed_radps: float = 1.5  #: speed of the orientation reference
-    #: the cuboid's grasp (:attr:`TriFingerController.torque_margin`): a cost on each joint
-    #: torque near its effort limit, weight torque_margin_weight · s² with s = (|τ|/τ_max −
-    #: torque_margin_share) / (1 − torque_margin_share) from the last tick's torque, 0 below
-    #: the share [1/(N·m)²; -]
+    #: grasp QPs with :attr:`TriFingerController.torque_margin` on (off by default): a cost
+    #: on each joint torque near its effort limit, weight torque_margin_weight · s² with s =
+    #: (|τ|/τ_max − torque_margin_share) / (1 − torque_margin_share) from the last tick's
+    #: torque, 0 below the share [1/(N·m)²; -]
     torque_margin_weight: float = 10.0
     torque_margin_share: float = 0.7
 
