@@ -1059,18 +1059,9 @@ class TriFingerSystem:
         reach = self._reach_now
         if reach is None:
             return None
-        est = self.estimator.estimate
-        start = est.position.copy()
-        long_here = plan_grasp(
-            self.ctrl.object_half_sizes,
-            start,
-            est.rotation,
-            tip_radius=self.ctrl.tip_radius,
-            reach=reach,
-            min_facing_cos=_FACING_COS,
-        )
-        if long_here.unreachable == 0:
+        if self._plan_where_it_lies(reach=reach, min_facing_cos=_FACING_COS).unreachable == 0:
             return None
+        start = self.estimator.estimate.position.copy()
         goal = np.asarray(self.goal.position, dtype=float)
         ends = self._end_axis()
         for via in _via_points(start, goal):
