@@ -8,6 +8,7 @@ import pinocchio as pin
 import pytest
 from helpers_trifinger import cuboid_system as _cuboid_system
 
+from wbc.errors import InvalidInput
 from wbc.trifinger.estimator import ObjectEstimator
 from wbc.trifinger.grasp import plan_grasp
 
@@ -832,3 +833,63 @@ def test_estimator_camera_fresh_is_the_age_of_the_last_sample():
     assert not est.camera_fresh
     est.update(1.1, (*pose, 1.01), tips, vel)  # a new sample, 90 ms late
     assert not est.camera_fresh
+
+
+def test_no_progress_timer_fires_only_after_a_window_without_progress():
+    """The stuck check's timer: a distance above the floor that has not come nearer by the
+    progress step for the window fires; each such step, or reaching the floor, starts over."""
+    from wbc.trifinger.fsm import _NoProgress
+
+    timer = _NoProgress(floor_m=0.005, progress_m=0.001, seconds=1.0)
+    assert not timer(0.0, 0.020)
+    assert not timer(0.9, 0.0195)  # 0.5 mm nearer: not progress, the window runs on
+    assert timer(1.0, 0.0195)
+    timer.reset()
+    assert not timer(2.0, 0.020)
+    assert not timer(2.8, 0.0185)  # 1.5 mm nearer: the window starts again at 2.8 s
+    assert not timer(3.7, 0.0185)
+    assert timer(3.8, 0.0185)
+    assert not timer(4.0, 0.004)  # at the floor: off
+    assert not timer(4.5, 0.020)  # a new window from 4.5 s
+    assert timer(5.5, 0.020)
+
+
+def test_cuboid_placement_takes_fingers_that_can_press_into_their_faces():
+    """L3 goal 139 (the cuboid 10 cm from the centre, goal 17 cm away): without the press
+    check the placement has a finger that reaches its contact but not 5 mm into the face (a
+    joint at its limit); in the episode Into timed out four times on that grasp (0.45). With
+    it (:attr:`TriFingerSystem.press_check`, on for the cuboid at levels 1-3) every finger
+    of the placement reaches its contact pressed in, and the placement is not the same."""
+    from wbc.trifinger import fsm as fsm_module
+    from wbc.trifinger.grasp import _REACH_TOL_M
+
+    system, task, _ = _cuboid_system(3, 139)
+    assert system.press_check
+    start = task.start.position
+    rotation = system.estimator.estimate.rotation
+
+    def pressed_residuals(plan):
+        tips = plan.tips_world(start, rotation)
+        tips = tips - fsm_module._PRESS_CHECK_M * plan.normals_world(rotation)
+        return np.array(
+            [system._reach_now(f, tips[k][None])[0] for k, f in enumerate(plan.fingers)]
+        )
+
+    plans = []
+    for check in (False, True):
+        system.press_check = check
+        system._enter_align()  # the placement of the first Align, from the home posture
+        plans.append(system.plan)
+    unchecked, checked = plans
+    assert unchecked.unreachable == 0 and pressed_residuals(unchecked).max() > _REACH_TOL_M
+    assert checked.unreachable == 0 and pressed_residuals(checked).max() <= _REACH_TOL_M
+    assert checked.fingers != unchecked.fingers or not np.allclose(
+        checked.points_local, unchecked.points_local
+    )
+
+
+def test_plan_grasp_rejects_a_bad_press_depth():
+    with pytest.raises(InvalidInput, match="press_m"):
+        plan_grasp(CUBOID_HALF_M, np.array([0.0, 0.0, 0.01]), np.eye(3), press_m=-0.001)
+    with pytest.raises(InvalidInput, match="press_m"):
+        plan_grasp(CUBOID_HALF_M, np.array([0.0, 0.0, 0.01]), np.eye(3), press_m=float("nan"))

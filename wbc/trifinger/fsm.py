@@ -140,6 +140,7 @@ _CLEARANCE_M = 0.025  # pre-grasp distance of the tip surface from the face [m]
 _ABOVE_M = 0.03  # height of the align points above the object's top [m]
 _PRESS_M = 0.02  # how far inside the face the Into targets go at most [m]
 _PRESS_SPEED_MPS = 0.02  # speed of the Into targets into the faces [m/s]
+_PRESS_CHECK_M = 0.005  # :attr:`TriFingerSystem.press_check`: the pressed tip this far in [m]
 _LOST_M = 0.03  # camera object this far from the fingertips' centre: lost [m]
 _LIFT_M = 0.015  # the object travels this much above the higher of start and goal [m]
 _RETREAT_M = 0.03  # Reset from a grasp: the tips first move this far off the faces [m]
@@ -201,6 +202,11 @@ _SET_DOWN_Z_M = 0.0004  # [m]
 _SET_DOWN_WAIT_S = 0.3  # [s]
 _REST_OFF_M = 0.003  # [m]
 _REST_OFF_S = 0.5  # [s]
+# cuboid, levels 1-3 (:attr:`TriFingerSystem.stuck_retry`): its reference done, the object more
+# than _STUCK_M from the goal and not _STUCK_PROGRESS_M nearer for _STUCK_S: back to Reset
+_STUCK_M = 0.005  # [m]
+_STUCK_PROGRESS_M = 0.001  # [m]
+_STUCK_S = 1.0  # [s]
 
 
 class _Sustained:
@@ -219,6 +225,30 @@ class _Sustained:
             return False
         if self.since is None:
             self.since = t
+        return t - self.since >= self.seconds
+
+
+class _NoProgress:
+    """True once a distance above ``floor_m`` [m] has not come ``progress_m`` [m] below its
+    value at the start of the window for ``seconds`` [s] (each such drop starts the window
+    again; a distance at or below ``floor_m`` ends it)."""
+
+    def __init__(self, floor_m: float, progress_m: float, seconds: float):
+        self.floor_m = float(floor_m)
+        self.progress_m = float(progress_m)
+        self.seconds = float(seconds)
+        self.since: float | None = None
+        self.start_m = np.inf
+
+    def reset(self) -> None:
+        self.since, self.start_m = None, np.inf
+
+    def __call__(self, t: float, distance_m: float) -> bool:
+        if distance_m <= self.floor_m:
+            self.reset()
+            return False
+        if self.since is None or distance_m < self.start_m - self.progress_m:
+            self.since, self.start_m = t, distance_m
         return t - self.since >= self.seconds
 
 
@@ -367,6 +397,17 @@ class TriFingerSystem:
         self._setting_down = False
         self._hung = _Sustained(_SET_DOWN_WAIT_S)
         self._off = _Sustained(_REST_OFF_S)
+        #: the cuboid at levels 1-3: held with its reference done but stuck off the goal (a
+        #: finger at a joint or torque limit; Goal has no timeout), back to Reset and grasped
+        #: again from where it is (_STUCK_M, _STUCK_PROGRESS_M, _STUCK_S)
+        self.stuck_retry = False
+        self._stuck = _NoProgress(_STUCK_M, _STUCK_PROGRESS_M, _STUCK_S)
+        #: the cuboid at levels 1-3: a finger that reaches its contact but cannot press
+        #: _PRESS_CHECK_M into the face is out of its reach (L3 goal 139: finger 0 came 1 mm
+        #: short of its contact and 6 mm short 3 mm in, a joint at its limit; Into timed out
+        #: four times on that grasp to the end of the episode, 0.45; now 0.0015). On the
+        #: fresh goals 160-199 it changes no episode (L1-3 0.0042 / 0.0007 / 0.0010)
+        self.press_check = self.cuboid_reach
         #: cuboid, levels 1-3: the turn about the vertical [rad] of the carry to ``_last_via``
         self._via_yaw = 0.0
         self._hinge_plan: GraspPlan | None = None
@@ -975,6 +1016,7 @@ class TriFingerSystem:
             min_facing_cos=_FACING_COS,
             n_fingers=2,
             pair_axis=pair_axis,
+            press_m=_PRESS_CHECK_M if self.press_check else 0.0,
         )
 
     def _carry_yaw(self, prim: Primitive) -> float:
@@ -1090,7 +1132,10 @@ class TriFingerSystem:
         return bool(np.linalg.norm(xy - np.asarray(self.turn_point_m[:2])) < _CARRY_M)
 
     def _plan_where_it_lies(self, **options) -> GraspPlan:
-        """:func:`plan_grasp` at the object's estimated pose (``options`` passed on)."""
+        """:func:`plan_grasp` at the object's estimated pose (``options`` passed on; with
+        ``reach`` and :attr:`press_check`, the pressed tips checked too)."""
+        if "reach" in options and self.press_check:
+            options.setdefault("press_m", _PRESS_CHECK_M)
         est = self.estimator.estimate
         return plan_grasp(
             self.ctrl.object_half_sizes,
@@ -1224,6 +1269,7 @@ class TriFingerSystem:
                 reach_at_goal=reach_goal,
                 goal_rotation=goal_r,
                 min_facing_cos=facing,
+                press_m=_PRESS_CHECK_M if self.press_check else 0.0,
             )
         at_face = self._pregrasp()
         top = est.position[2] + float(np.max(np.abs(est.rotation) @ self.ctrl.object_half_sizes))
@@ -1378,6 +1424,7 @@ class TriFingerSystem:
         self._setting_down = False
         self._hung.reset()
         self._off.reset()
+        self._stuck.reset()
         self._last_touch_t = self.t
         self._held_since = None
         self._fallback_run = 0
@@ -1458,6 +1505,10 @@ class TriFingerSystem:
         if self.t - self._last_touch_t > self.drop_time_s:
             self.events.append(f"{self.t:.3f} s: object dropped")
             self.fsm.fail("object dropped (fingertip sensors lost the object)")
+        elif self._stuck_off_goal():
+            err_mm = 1e3 * self._stuck.start_m
+            self.events.append(f"{self.t:.3f} s: stuck {err_mm:.0f} mm off the goal")
+            self.fsm.fail("held off the goal with no progress")
         elif (self.cuboid_reach or self.cuboid_l4) and self.result is not None:
             # the cuboid: a QP with no solution (a finger riding over the top edge) ran the
             # fallback torques for over a second before the drop was detected: back to Reset
@@ -1586,6 +1637,23 @@ class TriFingerSystem:
         self.estimator.set_grasp(self._holding, self.tips, self.t)
         self.ctrl.add_finger(k, est.rotation @ normal_local)
         self.events.append(f"{self.t:.3f} s: finger {k} joins the grasp")
+
+    def _stuck_off_goal(self) -> bool:
+        """:attr:`stuck_retry`: in Goal, the goal primitive's reference done and the object
+        held more than _STUCK_M from its goal without coming _STUCK_PROGRESS_M nearer for
+        _STUCK_S."""
+        prim = self._current_primitive()
+        if not (
+            self.stuck_retry
+            and self.state == "goal"
+            and prim.kind == "goal"
+            and not prim.place
+            and self._ref.done(self.t)
+        ):
+            self._stuck.reset()
+            return False
+        err = float(np.linalg.norm(self.estimator.estimate.position - prim.position))
+        return self._stuck(self.t, err)
 
     def _hung_over_goal(self) -> bool:
         """Cuboid, levels 1-3 (:attr:`set_down`): the reference at a goal on the table, the

@@ -189,6 +189,7 @@ def plan_grasp(
     goal_rotation: np.ndarray | None = None,
     min_facing_cos: float | None = None,
     pair_axis: int | None = None,
+    press_m: float = 0.0,
 ) -> GraspPlan:
     """Choose the faces and fingers of a grasp.
 
@@ -240,15 +241,20 @@ def plan_grasp(
         pair_axis: two fingers only: the body axis (0, 1 or 2) whose two faces they take
             (e.g. the cuboid's end faces, for sliding it along the table where no finger
             reaches a long face); default the vertical pair of the largest area.
+        press_m: with ``reach``, the tip centre pressed this far [m] into the face is
+            checked too (0: not checked). A finger that reaches its contact but cannot press
+            on (a joint at its limit there) never trips its sensor, and Into times out.
 
     Raises:
         InvalidInput: bad sizes or n_fingers, ``reach_at_goal`` without ``reach`` and
             ``goal_position``, a ``pair_axis`` not in (0, 1, 2) or with three fingers, or
-            whose faces are not vertical.
+            whose faces are not vertical, a negative or non-finite ``press_m``.
     """
     half = np.asarray(half_sizes, dtype=float)
     if half.shape != (3,) or not np.all(half > 0):
         raise InvalidInput(f"half_sizes must be 3 positive lengths [m], got {half_sizes!r}")
+    if not (np.isfinite(press_m) and press_m >= 0.0):
+        raise InvalidInput(f"press_m must be a finite depth >= 0 [m], got {press_m!r}")
     elongated = is_elongated(half)
     if n_fingers is None:
         n_fingers = 2 if elongated else 3
@@ -352,6 +358,8 @@ def plan_grasp(
         tips_w = position + tips_all[faces_used] @ rotation.T
         pre_w = tips_w + _PREGRASP_M * normals_w[faces_used]
         points = np.concatenate([tips_w, pre_w])
+        if press_m > 0.0:  # the tip pressed press_m into the face too
+            points = np.concatenate([points, tips_w - press_m * normals_w[faces_used]])
         if reach_at_goal is not None and goal_rotation is None:
             # moved along with the object (kept in this form: the same bits as before)
             tips_goal = tips_w + (np.asarray(goal_position, dtype=float) - position)
@@ -359,8 +367,8 @@ def plan_grasp(
             R_goal = np.asarray(goal_rotation, dtype=float)
             tips_goal = np.asarray(goal_position, dtype=float) + tips_all[faces_used] @ R_goal.T
         for i in range(3):
-            res = np.asarray(reach(i, points), dtype=float).reshape(2, -1).max(axis=0)
-            unreachable[faces_used, i] = res > _REACH_TOL_M
+            res = np.asarray(reach(i, points), dtype=float).reshape(-1, len(faces_used))
+            unreachable[faces_used, i] = res.max(axis=0) > _REACH_TOL_M
             if min_facing_cos is not None:
                 facing = nxy[faces_used] @ finger_directions(position)[i]
                 unreachable[faces_used, i] |= facing < min_facing_cos
