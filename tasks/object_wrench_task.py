@@ -24,9 +24,14 @@ class ObjectWrenchTask(ForceTask):
     from an object-level controller plus gravity compensation, e.g.
     ``w* = [m (a* − g); I α*]``.
 
+    :meth:`set_moment_axes` expresses the moment rows (and their target) in other axes, e.g.
+    the object's body axes, so that a per-row weight can weigh the moment about each body axis
+    (by the object's inertia about it, say).
+
     Args:
         contacts: names of the point contacts on the object.
-        mask: 6 booleans choosing the wrench rows [fx, fy, fz, τx, τy, τz].
+        mask: 6 booleans choosing the wrench rows [fx, fy, fz, τx, τy, τz] (τ in the moment
+            axes).
     """
 
     unit = "N|N·m"
@@ -42,10 +47,25 @@ class ObjectWrenchTask(ForceTask):
         self.contact_names = list(contacts)
         self.center = np.zeros(3)
         self.target = np.zeros(6)
+        self.moment_axes: np.ndarray | None = None  # None: world axes
 
     def set_object_center(self, center) -> None:
         c = self._vector(center, 3, "object centre")
         self.center = c
+
+    def set_moment_axes(self, rotation) -> None:
+        """The moment rows along the columns of ``rotation`` (3, 3) (world from those axes,
+        e.g. the object's orientation), or None for the world axes. The target stays given
+        in world axes (:meth:`set_target`)."""
+        if rotation is None:
+            self.moment_axes = None
+            return
+        R = np.asarray(rotation, dtype=float)
+        if R.shape != (3, 3) or not np.all(np.isfinite(R)):
+            raise InvalidInput(f"task {self.name!r}: moment axes must be a finite (3, 3) matrix")
+        if not np.allclose(R.T @ R, np.eye(3), atol=1e-6):
+            raise InvalidInput(f"task {self.name!r}: moment axes must be a rotation matrix")
+        self.moment_axes = R.copy()
 
     def set_target(self, wrench) -> None:
         """Desired wrench on the object (6,) [N; N·m] about its centre, world axes."""
@@ -79,6 +99,10 @@ class ObjectWrenchTask(ForceTask):
         A = self._A
         A[:, self._columns] = self.grasp_matrix(ctx.state)
         np.negative(A, out=A)
+        target = self.target
+        if self.moment_axes is not None:
+            A[3:] = self.moment_axes.T @ A[3:]
+            target = np.r_[target[:3], self.moment_axes.T @ target[3:]]
         if self.rows.size == 6:
-            return A, self.target
-        return A[self.rows], self.target[self.rows]
+            return A, target
+        return A[self.rows], target[self.rows]

@@ -8,6 +8,8 @@ the CoP from the contact forces, the torque from ``pin.rnea`` and the contact Ja
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -142,6 +144,38 @@ def test_object_wrench_mask_selects_rows(solver):
     assert task.dim == 3
     # the moment is not asked for: the min-norm forces leave it near zero, not at the target
     assert np.linalg.norm(w[3:] - WRENCH[3:]) > 1e-3
+
+
+def test_object_wrench_in_body_moment_axes_is_realised_the_same():
+    """The moment rows expressed in turned axes (the object's body axes) ask for the same
+    world wrench: it is realised to 1e-6 as with world axes; rows and target turn together."""
+    robot, ctrl, contacts, center = _trifinger_controller()
+    task = ObjectWrenchTask("wrench", [c.name for c in contacts], weight=WRENCH_WEIGHT)
+    axes = pin.exp3(np.array([0.3, -0.5, 1.1]))
+    task.set_object_center(center)
+    task.set_target(WRENCH)
+    task.set_moment_axes(axes)
+    ctrl.add_task(task)
+    res = ctrl.solve(TRIFINGER_GRASP, np.zeros(robot.nv))
+    assert res.found, res.status
+    w = _object_wrench(_lambda(res, contacts), _tips(robot, TRIFINGER_GRASP), center)
+    np.testing.assert_allclose(w, WRENCH, atol=1e-6)
+    ctx = SimpleNamespace(state=ctrl.state)  # what the rows read of a tick
+    A, b = (x.copy() for x in task.compute_force_rows(ctx))
+    np.testing.assert_allclose(b[3:], axes.T @ WRENCH[3:])
+    task.set_moment_axes(None)
+    A_world, b_world = task.compute_force_rows(ctx)
+    np.testing.assert_allclose(A[3:], axes.T @ A_world[3:], atol=1e-15)
+    np.testing.assert_allclose(b_world, WRENCH)
+
+
+def test_object_wrench_moment_axes_reject_a_non_rotation():
+    task = ObjectWrenchTask("w", ["a"])
+    with pytest.raises(InvalidInput, match="rotation"):
+        task.set_moment_axes(2.0 * np.eye(3))
+    with pytest.raises(InvalidInput, match="finite"):
+        task.set_moment_axes(np.full((3, 3), np.nan))
+    assert task.moment_axes is None  # nothing half-applied
 
 
 @pytest.mark.parametrize("same_level", [True, False])

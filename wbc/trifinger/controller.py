@@ -425,6 +425,14 @@ class TriFingerController:
         #: 0.0778 / 0.2060 with neither, 0.0670 / 0.1870 with the regularised retry
         #: (``Gains.joined_retry_regularization``, the default)
         self.rescue_joined = False
+        #: the wrench task's moment rows about the object's body axes, weighted by m / I_i
+        #: (angular against linear acceleration); False: world axes at MOMENT_ARM_M. Off:
+        #: the cuboid's QP realised a moment about its long axis of the wrong sign as L1 goal
+        #: 198 tipped over its bottom edge at the lift (+0.17 mN·m for -0.03 asked; 14x
+        #: that weight about that axis: 0.059 -> 0.0018), but on the fresh goals 200-239 L1-3
+        #: went 0.0027 / 0.0006 / 0.0059 -> 0.0079 / 0.0016 / 0.0121 and L4 on 180-219
+        #: 0.1966 -> 0.2419
+        self.inertia_moment_weights = False
         g = self.gains
         self.tip_tasks = [
             FrameTask.position(f"tip{i}", frame, kp=g.tip_kp, kd=g.tip_kd, weight=g.tip_weight)
@@ -538,8 +546,14 @@ class TriFingerController:
         self.fingers = tuple(fingers)
         names = [self.contacts[i].name for i in fingers]
         if self.mode is GraspMode.QP:
-            # moments weighted as forces at a lever arm of MOMENT_ARM_M
-            weight = g.wrench_weight * np.r_[np.ones(3), np.full(3, MOMENT_ARM_M**-2)]
+            if self.inertia_moment_weights:
+                # moments about the body axes, each weighed as its angular acceleration is
+                # against the linear one: m / I_i (the cube's m / I is 1424 m⁻², near
+                # MOMENT_ARM_M⁻² = 1111; the cuboid's about its long axis 14950)
+                moment = self.object_mass / np.diag(self.object_inertia)
+            else:  # moments weighted as forces at a lever arm of MOMENT_ARM_M
+                moment = np.full(3, MOMENT_ARM_M**-2)
+            weight = g.wrench_weight * np.r_[np.ones(3), moment]
             self.wrench_task = ObjectWrenchTask("object_wrench", names, weight=weight)
             self.squeeze_task = SqueezeForceTask(
                 "squeeze", names, normal_force=g.squeeze_force_N, weight=g.squeeze_weight
@@ -599,6 +613,7 @@ class TriFingerController:
         if old_wrench is not None and self.wrench_task is not None:
             self.wrench_task.set_object_center(old_wrench.center)
             self.wrench_task.set_target(old_wrench.target)
+            self.wrench_task.set_moment_axes(old_wrench.moment_axes)
         if old_squeeze is not None and self.squeeze_task is not None:
             self.squeeze_task.set_object_center(old_squeeze.center)
         if old_coupling is not None and self.coupling_task is not None:
@@ -760,6 +775,8 @@ class TriFingerController:
             self.wrench_command = wrench
             self.wrench_task.set_object_center(estimate.position)
             self.wrench_task.set_target(wrench)
+            if self.inertia_moment_weights:
+                self.wrench_task.set_moment_axes(estimate.rotation)
             self.squeeze_task.set_object_center(estimate.position)
             omega = estimate.angular_velocity
             if self.coupling_task is not None:

@@ -399,7 +399,10 @@ class TriFingerSystem:
         self._off = _Sustained(_REST_OFF_S)
         #: the cuboid at levels 1-3: held with its reference done but stuck off the goal (a
         #: finger at a joint or torque limit; Goal has no timeout), back to Reset and grasped
-        #: again from where it is (_STUCK_M, _STUCK_PROGRESS_M, _STUCK_S)
+        #: again from where it is (_STUCK_M, _STUCK_PROGRESS_M, _STUCK_S). Off: at 5 mm L1
+        #: goals 65 / 46 / 198 0.063 / 0.065 / 0.059 -> 0.001 / 0.024 / 0.0003, but 130 0.027
+        #: -> 0.049 and L2 181 0.0007 -> 0.0062 (a slow approach cut short); at 10 mm it
+        #: fired on none of the fresh goals 200-239 (L1-3 unchanged)
         self.stuck_retry = False
         self._stuck = _NoProgress(_STUCK_M, _STUCK_PROGRESS_M, _STUCK_S)
         #: the cuboid at levels 1-3: a finger that reaches its contact but cannot press
