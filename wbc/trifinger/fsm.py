@@ -37,8 +37,9 @@ lies takes a face-up intermediate whose turn-aware grasp is reachable and has no
 face turning down.
 
 The cuboid at levels 1-3 (two fingers on its long faces): the placement is checked for reach
-where it lies and, with the contacts moved with it, at the goal (no finger on a face turned
-away from it); if no pair of fingers reaches both, it is first carried to an intermediate
+where it lies (each finger at its contact and pressed _PRESS_CHECK_M into the face:
+:attr:`TriFingerSystem.press_check`) and, with the contacts moved with it, at the goal (no
+finger on a face turned away from it); if no pair of fingers reaches both, it is first carried to an intermediate
 point on the table (within 8 cm of the centre, least detour first) that a pair reaches from
 here, 2 cm past it too, and from which a pair reaches the goal; put down there, grasped again.
 If no point works with the cuboid turned as it is, it is turned about the vertical (30-90 deg,
