@@ -457,7 +457,11 @@ class TriFingerSystem:
         #: (held-out goal 29: 0.0064); held-out goals 20-39 0.0015 -> 0.0006, goals 0-19
         #: 0.0008 -> 0.0006. Only with a fresh camera sample (the swing's angle and rate come
         #: from the camera, which two fingertips cannot replace): with the noisy camera (90 ms
-        #: late) the damping drove the swing, level 2 on goals 0-19 0.0051 -> 0.21
+        #: late) the damping drove the swing, level 2 on goals 0-19 0.0051 -> 0.21. On the
+        #: fresh goals 200-239, L1-3 0.0027 / 0.0006 / 0.0059 with it, 0.0026 / 0.0010 /
+        #: 0.0015 without: level 2 needs it (4 goals 0.0007 -> 0.002-0.006 without), but at
+        #: level 3 goal 234 the damped hold at the goal oscillated (~2.5 Hz, growing) until
+        #: the QP failed at 11.3 s (0.177; 0.0026 without). Not mended yet
         self.swing_damping = self.cuboid_reach
         #: the cuboid at level 4, a goal hinge that swings it far as it leaves the table: turn
         #: it up about its far bottom edge first (:meth:`_pivot`), and allow hinges with a
