@@ -107,6 +107,21 @@ def _assert_in_friction_cones(res, contacts, state, tol=1e-7):
 
 
 # ---------------------------------------------------------------- ObjectWrenchTask
+def _solved_wrench(wrench, *, facets=4, solver="proxsuite", moment_axes=None, **task_options):
+    """One tick of the TriFinger grasp QP with an :class:`ObjectWrenchTask` for ``wrench``:
+    (controller, contacts, task, result, the wrench the solution's forces put on the cube)."""
+    robot, ctrl, contacts, center = _trifinger_controller(facets=facets, solver=solver)
+    task = ObjectWrenchTask("wrench", [c.name for c in contacts], **task_options)
+    task.set_object_center(center)
+    task.set_target(wrench)
+    task.set_moment_axes(moment_axes)
+    ctrl.add_task(task)
+    res = ctrl.solve(TRIFINGER_GRASP, np.zeros(robot.nv))
+    assert res.found, res.status
+    w = _object_wrench(_lambda(res, contacts), _tips(robot, TRIFINGER_GRASP), center)
+    return ctrl, contacts, task, res, w
+
+
 @pytest.mark.parametrize(
     "wrench",
     [WRENCH, np.array([0.0, 0.0, 1.5, 0.0, 0.0, 0.0]), np.array([0.3, 0.3, 0.5, 0, 0.01, 0])],
@@ -114,32 +129,14 @@ def _assert_in_friction_cones(res, contacts, state, tol=1e-7):
 )
 @pytest.mark.parametrize("facets", [4, 8])
 def test_object_wrench_is_realised_inside_the_friction_pyramids(wrench, facets):
-    robot, ctrl, contacts, center = _trifinger_controller(facets=facets)
-    task = ObjectWrenchTask("wrench", [c.name for c in contacts], weight=WRENCH_WEIGHT)
-    task.set_object_center(center)
-    task.set_target(wrench)
-    ctrl.add_task(task)
-    res = ctrl.solve(TRIFINGER_GRASP, np.zeros(robot.nv))
-    assert res.found, res.status
-    lam = _lambda(res, contacts)
-    np.testing.assert_allclose(
-        _object_wrench(lam, _tips(robot, TRIFINGER_GRASP), center), wrench, atol=1e-6
-    )
+    ctrl, contacts, _, res, w = _solved_wrench(wrench, facets=facets, weight=WRENCH_WEIGHT)
+    np.testing.assert_allclose(w, wrench, atol=1e-6)
     _assert_in_friction_cones(res, contacts, ctrl.state)
 
 
 @pytest.mark.parametrize("solver", ["proxsuite", "daqp"])
 def test_object_wrench_mask_selects_rows(solver):
-    robot, ctrl, contacts, center = _trifinger_controller(solver=solver)
-    task = ObjectWrenchTask(
-        "force", [c.name for c in contacts], mask=(1, 1, 1, 0, 0, 0), weight=1e3
-    )
-    task.set_object_center(center)
-    task.set_target(WRENCH)
-    ctrl.add_task(task)
-    res = ctrl.solve(TRIFINGER_GRASP, np.zeros(robot.nv))
-    assert res.found, res.status
-    w = _object_wrench(_lambda(res, contacts), _tips(robot, TRIFINGER_GRASP), center)
+    _, _, task, _, w = _solved_wrench(WRENCH, solver=solver, mask=(1, 1, 1, 0, 0, 0), weight=1e3)
     np.testing.assert_allclose(w[:3], WRENCH[:3], atol=1e-6)
     assert task.dim == 3
     # the moment is not asked for: the min-norm forces leave it near zero, not at the target
@@ -149,16 +146,8 @@ def test_object_wrench_mask_selects_rows(solver):
 def test_object_wrench_in_body_moment_axes_is_realised_the_same():
     """The moment rows expressed in turned axes (the object's body axes) ask for the same
     world wrench: it is realised to 1e-6 as with world axes; rows and target turn together."""
-    robot, ctrl, contacts, center = _trifinger_controller()
-    task = ObjectWrenchTask("wrench", [c.name for c in contacts], weight=WRENCH_WEIGHT)
     axes = pin.exp3(np.array([0.3, -0.5, 1.1]))
-    task.set_object_center(center)
-    task.set_target(WRENCH)
-    task.set_moment_axes(axes)
-    ctrl.add_task(task)
-    res = ctrl.solve(TRIFINGER_GRASP, np.zeros(robot.nv))
-    assert res.found, res.status
-    w = _object_wrench(_lambda(res, contacts), _tips(robot, TRIFINGER_GRASP), center)
+    ctrl, _, task, _, w = _solved_wrench(WRENCH, moment_axes=axes, weight=WRENCH_WEIGHT)
     np.testing.assert_allclose(w, WRENCH, atol=1e-6)
     ctx = SimpleNamespace(state=ctrl.state)  # what the rows read of a tick
     A, b = (x.copy() for x in task.compute_force_rows(ctx))

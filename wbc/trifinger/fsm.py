@@ -1024,7 +1024,7 @@ class TriFingerSystem:
             min_facing_cos=_FACING_COS,
             n_fingers=2,
             pair_axis=pair_axis,
-            press_m=_PRESS_CHECK_M if self.press_check else 0.0,
+            press_m=self._press_check_m,
         )
 
     def _carry_yaw(self, prim: Primitive) -> float:
@@ -1139,11 +1139,17 @@ class TriFingerSystem:
         xy = self.estimator.estimate.position[:2]
         return bool(np.linalg.norm(xy - np.asarray(self.turn_point_m[:2])) < _CARRY_M)
 
+    @property
+    def _press_check_m(self) -> float:
+        """How far into the face a placement's reach check presses the tips [m]
+        (:attr:`press_check`; 0: not checked)."""
+        return _PRESS_CHECK_M if self.press_check else 0.0
+
     def _plan_where_it_lies(self, **options) -> GraspPlan:
         """:func:`plan_grasp` at the object's estimated pose (``options`` passed on; with
         ``reach`` and :attr:`press_check`, the pressed tips checked too)."""
-        if "reach" in options and self.press_check:
-            options.setdefault("press_m", _PRESS_CHECK_M)
+        if "reach" in options:
+            options.setdefault("press_m", self._press_check_m)
         est = self.estimator.estimate
         return plan_grasp(
             self.ctrl.object_half_sizes,
@@ -1277,7 +1283,7 @@ class TriFingerSystem:
                 reach_at_goal=reach_goal,
                 goal_rotation=goal_r,
                 min_facing_cos=facing,
-                press_m=_PRESS_CHECK_M if self.press_check else 0.0,
+                press_m=self._press_check_m,
             )
         at_face = self._pregrasp()
         top = est.position[2] + float(np.max(np.abs(est.rotation) @ self.ctrl.object_half_sizes))
@@ -1650,10 +1656,11 @@ class TriFingerSystem:
         """:attr:`stuck_retry`: in Goal, the goal primitive's reference done and the object
         held more than _STUCK_M from its goal without coming _STUCK_PROGRESS_M nearer for
         _STUCK_S."""
+        if not self.stuck_retry:
+            return False
         prim = self._current_primitive()
         if not (
-            self.stuck_retry
-            and self.state == "goal"
+            self.state == "goal"
             and prim.kind == "goal"
             and not prim.place
             and self._ref.done(self.t)
