@@ -865,6 +865,10 @@ def test_cuboid_placement_takes_fingers_that_can_press_into_their_faces():
 
     system, task, _ = _cuboid_system(3, 139)
     assert system.press_check
+    # that finger's joint was at its limit: the limit check (on by default) rejects that
+    # placement too; off here, the press check alone is tested
+    system.limit_check = False
+    system._reach_now = system._reach_fn()
     start = task.start.position
     rotation = system.estimator.estimate.rotation
 
@@ -893,3 +897,43 @@ def test_plan_grasp_rejects_a_bad_press_depth():
         plan_grasp(CUBOID_HALF_M, np.array([0.0, 0.0, 0.01]), np.eye(3), press_m=-0.001)
     with pytest.raises(InvalidInput, match="press_m"):
         plan_grasp(CUBOID_HALF_M, np.array([0.0, 0.0, 0.01]), np.eye(3), press_m=float("nan"))
+
+
+def test_cuboid_placement_keeps_the_joints_off_their_limits_at_the_goal():
+    """L3 goal 234: without the limit check the placement (fingers 0 and 2) holds the cuboid
+    at the goal with finger 0's middle joint at its lower limit (the IK clips it there and
+    still reaches the contact); in the episode the QP could not realise the swing damping
+    across the hinge line and the hold oscillated until it failed (0.177). With
+    :attr:`TriFingerSystem.limit_check` every joint of the placement's postures, where it
+    lies and at the goal, keeps _LIMIT_MARGIN_RAD from its limits."""
+    from wbc.trifinger import fsm as fsm_module
+
+    system, task, _ = _cuboid_system(3, 234)
+    assert system.limit_check  # on for the cuboid at levels 1-3
+    rotation = system.estimator.estimate.rotation
+    reach = system._finger_reach
+
+    def least_room(plan) -> float:
+        room = np.inf
+        for position in (task.start.position, task.goal.position):
+            tips = system.home_tips.copy()
+            tips[list(plan.fingers)] = plan.tips_world(position, rotation)
+            q, residual = reach.solve(system._q, tips)
+            assert np.all(residual[list(plan.fingers)] < 0.004)  # reached
+            for f in plan.fingers:
+                j = slice(3 * f, 3 * f + 3)
+                room = min(
+                    room, float(np.min(np.minimum(q[j] - reach.lower[j], reach.upper[j] - q[j])))
+                )
+        return room
+
+    plans = []
+    for check in (False, True):
+        system.limit_check = check
+        system._reach_now = system._reach_fn()
+        system._enter_align()  # the placement of the first Align, from the home posture
+        plans.append(system.plan)
+    unchecked, checked = plans
+    assert unchecked.fingers == (0, 2) and least_room(unchecked) < 1e-6
+    assert checked.unreachable == 0 and checked.fingers != unchecked.fingers
+    assert least_room(checked) >= fsm_module._LIMIT_MARGIN_RAD

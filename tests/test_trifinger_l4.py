@@ -356,6 +356,30 @@ def test_shaft_check_rejects_a_posture_whose_tip_capsule_side_meets_the_cuboid()
         assert deepest[1] > (0.002 if side else 0.0005), contacts
 
 
+def test_finger_reach_with_a_limit_margin_fails_a_tip_reached_at_a_joint_limit():
+    """A tip placed by a posture with finger 0's middle joint at its lower limit (0 rad),
+    as L3 cuboid goal 234 held it: reached without the margin, out of reach with it; a tip
+    whose posture keeps every joint clear of its limits is reached either way."""
+    scene, reach = _finger_reach()
+    lower = scene.robot.model.lowerPositionLimit
+    at_limit = HOME_CONFIGURATION.copy()
+    at_limit[:3] = [0.25, lower[1], -1.4]
+    inside = HOME_CONFIGURATION.copy()
+    inside[:3] = [0.25, 0.5, -1.4]
+    for q, clear in ((at_limit, False), (inside, True)):
+        point = _tips(scene, q)[0][None]
+        free = reach.residuals(HOME_CONFIGURATION, 0, point)
+        checked = reach.residuals(HOME_CONFIGURATION, 0, point, limit_margin_rad=0.05)
+        assert free[0] < 1e-3, free
+        if clear:
+            assert checked[0] == free[0]
+        else:
+            assert np.isinf(checked[0])
+    for bad in (-0.01, float("nan"), float("inf")):
+        with pytest.raises(InvalidInput, match="limit_margin_rad must be finite and >= 0"):
+            reach.residuals(HOME_CONFIGURATION, 0, point, limit_margin_rad=bad)
+
+
 def test_finger_reach_errors():
     from wbc.errors import InvalidShape
     from wbc.trifinger.reach import FingerReach

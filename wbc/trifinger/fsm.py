@@ -187,6 +187,9 @@ _FALLBACK_TICKS = 10  # cuboid: this many fallback ticks in a row while held: ba
 #: training) 0.0670 / 0.1947 / 0.1749 against 0.0670 / 0.1947 / 0.1764 with no limit:
 #: only goal 59 changed
 _RETRY_RUN_S = 0.3
+#: cuboid (:attr:`TriFingerSystem.limit_check`): a placement's posture with a joint this
+#: close to a position limit is out of reach [rad]
+_LIMIT_MARGIN_RAD = 0.05
 _VIA_DONE_M = 0.02  # cuboid: the object this close to the last intermediate: no second carry [m]
 #: cuboid, levels 1-3: if no intermediate point works with the cuboid turned as it is, these
 #: turns about the vertical on the carry there are tried, smallest first [rad]
@@ -463,6 +466,16 @@ class TriFingerSystem:
         #: level 3 goal 234 the damped hold at the goal oscillated (~2.5 Hz, growing) until
         #: the QP failed at 11.3 s (0.177; 0.0026 without). Not mended yet
         self.swing_damping = self.cuboid_reach
+        #: the cuboid: a placement whose finger would reach its contact (where it lies, or
+        #: at the goal) with a joint within _LIMIT_MARGIN_RAD of a position limit is out of
+        #: reach (:meth:`~wbc.trifinger.reach.FingerReach.residuals`). At level 3 goal 234
+        #: finger 0 held the cuboid at the goal with its middle joint at its limit (0 rad):
+        #: the QP could not realise the swing damping's force across the hinge line (the
+        #: finger can move its tip one way only), the damped hold oscillated and failed
+        #: (0.177; 0.0015 with the check). On at levels 1-3: on the fresh goals 280-319, L1-3
+        #: 0.0069 / 0.0008 / 0.0011 without it, 0.0027 / 0.0008 / 0.0011 with it (L1 goal 310
+        #: 0.179 -> 0.0088, goals 298 and 303 0.0007 -> 0.002)
+        self.limit_check = self.cuboid_reach
         #: the cuboid at level 4, a goal hinge that swings it far as it leaves the table: turn
         #: it up about its far bottom edge first (:meth:`_pivot`), and allow hinges with a
         #: swing up to PIVOT_MAX_SWING_RAD. Lifted at once, L4 goal 51's 77-deg hinge swung
@@ -488,6 +501,10 @@ class TriFingerSystem:
         #: after QP failures (0.083 / 0.094 -> 0.621 / 0.441). Back to two fingers on a run of
         #: failed ticks while three held, instead of the Reset: 0.0736 / 0.1854 / 0.1797
         self.three_finger_hold = True
+        #: ... but only while the orientation error to the goal is below this [rad] (None: at
+        #: any error): the three contacts hold for a fine correction, and a hinge that hung
+        #: the cuboid far from its goal orientation cannot be turned there by them
+        self.join_max_error_rad: float | None = None
         #: ... and a run of _FALLBACK_TICKS QP failures while three fingers hold goes back to
         #: Reset, as with two (False: it carries on, the safe torque on those ticks). Off, on
         #: the 60 goals: 0.0635 / 0.1933 / 0.1705 against 0.0611 / 0.1803 / 0.1717 (goals 4 /
@@ -953,12 +970,19 @@ class TriFingerSystem:
         if hold and self.hold_check:
             weight = self.ctrl.object_mass * GRAVITY_MPS2
             hold_force = (self.gains.squeeze_force_N, 0.5 * weight)
+        margin = _LIMIT_MARGIN_RAD if self.limit_check else 0.0
 
         def reach(i: int, points: np.ndarray) -> np.ndarray:
             key = (i, np.asarray(points, dtype=float).tobytes())
             if key not in cache:
                 cache[key] = self._finger_reach.residuals(
-                    q, i, points, box, shaft_check=self.shaft_check, hold_force=hold_force
+                    q,
+                    i,
+                    points,
+                    box,
+                    shaft_check=self.shaft_check,
+                    hold_force=hold_force,
+                    limit_margin_rad=margin,
                 )
             return cache[key]
 
@@ -1444,6 +1468,7 @@ class TriFingerSystem:
         self._fallback_run = 0
         self._retry_run = 0
         self._nudge = None
+        self._nudge_joins = False  # the nudge presses into its face and joins the grasp
         self._nudges = 0
 
     def _pivot(self) -> tuple[np.ndarray, np.ndarray, float, float] | None:
@@ -1598,6 +1623,10 @@ class TriFingerSystem:
                 self._nudges = NUDGES
                 return
             tip, n = contact
+            gate = self.join_max_error_rad
+            self._nudge_joins = self.three_finger_hold and (
+                gate is None or self._goal_error() < gate
+            )
             self._nudge = Nudge.plan(
                 tip,
                 n,
@@ -1608,14 +1637,14 @@ class TriFingerSystem:
                 self.gains.tip_speed_mps,
                 self._goal_error(),
                 _ABOVE_M,
-                press_m=_PRESS_M if self.three_finger_hold else None,
+                press_m=_PRESS_M if self._nudge_joins else None,
                 press_speed_mps=_PRESS_SPEED_MPS,
             )
             self.ctrl.tip_tasks[k].controller = PD(self.gains.tip_kp, self.gains.tip_kd, dim=3)
             self.events.append(f"{self.t:.3f} s: nudge {np.degrees(err):.0f} deg")
         nudge = self._nudge
         if (
-            self.three_finger_hold
+            self._nudge_joins
             and nudge.pressing
             and self.touch[k] > _JOIN_TOUCH_SHARE * self.gains.touch_threshold_N
         ):

@@ -185,6 +185,7 @@ class FingerReach:
         *,
         shaft_check: bool = False,
         hold_force: tuple[float, float] | None = None,
+        limit_margin_rad: float = 0.0,
     ) -> np.ndarray:
         """(k,) distance [m] the fingertip of ``finger`` stays from each of ``points`` (k, 3)
         after the IK from ``q0`` (the other fingers are not moved); ``inf`` where the lower
@@ -196,13 +197,21 @@ class FingerReach:
         unfelt there). With ``hold_force`` = ``(squeeze_N, load_N)`` and an obstacle, also where
         holding the box there statically (the tip pressed on the nearest face with
         ``squeeze_N`` and carrying ``load_N`` of its weight) needs more than
-        :data:`HOLD_TORQUE_SHARE` of a joint's effort limit (:meth:`holding_torque`).
+        :data:`HOLD_TORQUE_SHARE` of a joint's effort limit (:meth:`holding_torque`). With
+        ``limit_margin_rad`` > 0 also (obstacle or not) where a joint of the finger ends within
+        that of a position limit [rad]: the IK clips a joint at its limit, and a tip reached
+        so cannot follow a held object across it.
 
         Raises:
-            InvalidInput: finger not 0, 1 or 2, or a negative holding force.
+            InvalidInput: finger not 0, 1 or 2, a negative holding force or a limit margin
+                that is negative or not finite.
         """
         if hold_force is not None and not (min(hold_force) >= 0.0):
             raise InvalidInput(f"hold_force must be two forces >= 0 [N], got {hold_force!r}")
+        if not (np.isfinite(limit_margin_rad) and limit_margin_rad >= 0.0):
+            raise InvalidInput(
+                f"limit_margin_rad must be finite and >= 0 [rad], got {limit_margin_rad!r}"
+            )
         if finger not in (0, 1, 2):
             raise InvalidInput(f"finger must be 0, 1 or 2, got {finger!r}")
         points = np.atleast_2d(np.asarray(points, dtype=float))
@@ -214,6 +223,12 @@ class FingerReach:
             targets[finger] = p
             q, res = self.solve(q0, targets)
             out[k] = res[finger]
+            if limit_margin_rad > 0.0:
+                j = slice(3 * finger, 3 * finger + 3)
+                room = np.minimum(q[j] - self.lower[j], self.upper[j] - q[j])
+                if np.any(room < limit_margin_rad):
+                    out[k] = np.inf
+                    continue
             if obstacle is None:
                 continue
             if self.link_clearance(q, finger, *obstacle) < LINK_RADIUS_M:
