@@ -266,3 +266,46 @@ def test_joined_retry_limit_takes_a_positive_time_or_none_and_names_bad_values()
         assert system.joined_retry_limit_s == 1.0  # unchanged
     system.joined_retry_limit_s = None
     assert system.joined_retry_limit_s is None
+
+
+def test_a_nudge_far_off_the_goal_does_not_join_the_grasp():
+    """Fresh L4 goal 204: the goal hinge hung the cuboid ~90 deg off its goal orientation and
+    the nudge's finger joined the grasp at 7.52 s, the QP failed 1.1 s later and the cuboid
+    was dropped (0.258). With the gate (``join_max_error_rad``, 45 deg by default) that
+    nudge pushes as a stop and no finger joins."""
+    from wbc.trifinger.benchmark import goal_set
+    from wbc.trifinger.episode import EpisodeConfig, run_episode
+
+    task = goal_set(4, 205, half_sizes_m=HALF_M)[204]
+    events = {}
+    for gate in ("default", None):
+
+        def configure(t, plant, system, gate=gate):
+            if t < 0.0015:
+                if gate is None:
+                    system.join_max_error_rad = None
+                else:
+                    assert system.join_max_error_rad == pytest.approx(np.radians(45.0))
+
+        config = EpisodeConfig(object="cuboid", seconds=7.7, stop_when_held=False, record=False)
+        events[gate] = run_episode(task, config, on_tick=configure).events
+    nudges = [e for e in events["default"] if "nudge" in e]
+    assert nudges and not any("joins the grasp" in e for e in events["default"]), events
+    joins = [float(e.split(" s:")[0]) for e in events[None] if "joins the grasp" in e]
+    assert len(joins) == 1 and 7.4 < joins[0] < 7.6, events
+
+
+def test_join_max_error_takes_a_positive_angle_or_none_and_names_bad_values():
+    from wbc.trifinger.benchmark import Pose
+    from wbc.trifinger.fsm import TriFingerSystem
+
+    goal = Pose(np.array([0.0, 0.0, 0.07]), np.array([1.0, 0.0, 0.0, 0.0]))
+    system = TriFingerSystem(make_scene("cuboid"), goal, 4)
+    system.join_max_error_rad = 1
+    assert system.join_max_error_rad == 1.0 and isinstance(system.join_max_error_rad, float)
+    for bad in (0.0, -0.5, float("nan"), float("inf"), "0.5", True):
+        with pytest.raises(InvalidInput, match="join_max_error_rad must be a finite angle > 0"):
+            system.join_max_error_rad = bad
+        assert system.join_max_error_rad == 1.0  # unchanged
+    system.join_max_error_rad = None
+    assert system.join_max_error_rad is None

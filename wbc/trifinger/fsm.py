@@ -178,6 +178,7 @@ _SAME_PLAN_M = 0.003  # cuboid L4: contacts this close (object frame): the same 
 # feels this share of the touch threshold (a free tip's position task pushes weakly: 20 mm
 # into the face, L4 goal 9's tip felt 0.04 N)
 _JOIN_TOUCH_SHARE = 0.2
+_JOIN_MAX_ERROR_RAD = float(np.radians(45.0))  # see TriFingerSystem.join_max_error_rad
 _FALLBACK_TICKS = 10  # cuboid: this many fallback ticks in a row while held: back to Reset
 #: cuboid L4, three fingers holding: this long [s] of ticks in a row that only the retry
 #: solved: back to Reset. On the training goals (40-59) the runs of retried ticks were 11
@@ -501,10 +502,15 @@ class TriFingerSystem:
         #: after QP failures (0.083 / 0.094 -> 0.621 / 0.441). Back to two fingers on a run of
         #: failed ticks while three held, instead of the Reset: 0.0736 / 0.1854 / 0.1797
         self.three_finger_hold = True
-        #: ... but only while the orientation error to the goal is below this [rad] (None: at
-        #: any error): the three contacts hold for a fine correction, and a hinge that hung
-        #: the cuboid far from its goal orientation cannot be turned there by them
-        self.join_max_error_rad: float | None = None
+        #: ... but only if the orientation error to the goal is below this [rad] as the nudge
+        #: begins (None: at any error); above it the nudge pushes as a stop, as without the
+        #: three-finger hold. The three contacts hold for a fine correction: on the fresh
+        #: goals 180-219 every join more than 50 deg off the goal (5 of 17 joins, 53-178 deg
+        #: off as they joined) ended in a QP failure within ~1 s and a drop; the joins that
+        #: worked were at most 43 deg off. Mean 0.1966 -> 0.1722 there, and on the fresh goals
+        #: 220-259 (measured after the gate was set) 0.1661 -> 0.1582 (success 25 % both).
+        #: Without the three-finger hold at all: 0.1547 on 180-219 but 0.1665 on 220-259
+        self.join_max_error_rad = _JOIN_MAX_ERROR_RAD
         #: ... and a run of _FALLBACK_TICKS QP failures while three fingers hold goes back to
         #: Reset, as with two (False: it carries on, the safe torque on those ticks). Off, on
         #: the 60 goals: 0.0635 / 0.1933 / 0.1705 against 0.0611 / 0.1803 / 0.1717 (goals 4 /
@@ -589,6 +595,23 @@ class TriFingerSystem:
                 )
             limit_s = float(limit_s)
         self._joined_retry_limit_s = limit_s
+
+    @property
+    def join_max_error_rad(self) -> float | None:
+        """Cuboid L4: a nudge joins the grasp only if the cuboid is less than this [rad] off
+        its goal orientation as the nudge begins; None for any error."""
+        return self._join_max_error_rad
+
+    @join_max_error_rad.setter
+    def join_max_error_rad(self, angle_rad: float | None) -> None:
+        if angle_rad is not None:
+            number = isinstance(angle_rad, Real) and not isinstance(angle_rad, bool)
+            if not (number and np.isfinite(angle_rad) and angle_rad > 0):
+                raise InvalidInput(
+                    f"join_max_error_rad must be a finite angle > 0 [rad] or None, got {angle_rad!r}"
+                )
+            angle_rad = float(angle_rad)
+        self._join_max_error_rad = angle_rad
 
     # ------------------------------------------------------------------ helpers
     def _object_rotation(self) -> np.ndarray:
