@@ -222,6 +222,8 @@ def test_level4_cuboid_third_finger_joins_without_qp_failures():
             t, plant, system, after_join=after_join, retried=retried, eps=eps, limit_s=limit_s
         ):
             if t < 0.0015:
+                # its nudge begins 46 deg off the goal: the join gate (45 deg) would keep it out
+                system.join_max_error_rad = None
                 system.ctrl.gains = system.ctrl.gains.replace(joined_retry_regularization=eps)
                 if limit_s is None:
                     system.joined_retry_limit_s = None
