@@ -62,9 +62,10 @@ frames from the fingers' IK at both ends, :func:`~wbc.trifinger.hinge.rolling_sh
 passed over, and a roll whose goal hinges all would is taken last; if every one would, the
 first after all; a hinge or roll grasp that failed is not planned again. Held at the goal
 more than 0.1 rad off about the hinge line, the resting finger nudges it: with
-``three_finger_hold`` (the default) it presses into a face until its sensor feels it, and its
-contact then joins the grasp QP (:meth:`TriFingerController.add_finger`), which then controls
-the orientation about the line too, to the end of the episode.
+``three_finger_hold`` (the default) and the cuboid less than ``join_max_error_rad`` (45 deg)
+off its goal orientation it presses into a face until its sensor feels it, and its contact
+then joins the grasp QP (:meth:`TriFingerController.add_finger`), which then controls the
+orientation about the line too, to the end of the episode; further off, it pushes as a stop.
 
 Timeouts of every state, a dropped object (the fingertip sensors lose the object for
 ``drop_time_s``) or a lost grasp go back to Reset, which re-plans from the object's pose; so
@@ -465,7 +466,8 @@ class TriFingerSystem:
         #: fresh goals 200-239, L1-3 0.0027 / 0.0006 / 0.0059 with it, 0.0026 / 0.0010 /
         #: 0.0015 without: level 2 needs it (4 goals 0.0007 -> 0.002-0.006 without), but at
         #: level 3 goal 234 the damped hold at the goal oscillated (~2.5 Hz, growing) until
-        #: the QP failed at 11.3 s (0.177; 0.0026 without). Not mended yet
+        #: the QP failed at 11.3 s (0.177; 0.0026 without): a finger held it with a joint at
+        #: its limit, which the limit check (below) now keeps out of the placements (0.0015)
         self.swing_damping = self.cuboid_reach
         #: the cuboid: a placement whose finger would reach its contact (where it lies, or
         #: at the goal) with a joint within _LIMIT_MARGIN_RAD of a position limit is out of
