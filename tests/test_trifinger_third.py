@@ -253,21 +253,25 @@ def test_level4_cuboid_third_finger_joins_without_qp_failures():
             assert result.history[-1].dst == "reset", result.events
 
 
-def test_joined_retry_limit_takes_a_positive_time_or_none_and_names_bad_values():
+@pytest.mark.parametrize(
+    "name, default, what",
+    [("joined_retry_limit_s", 0.3, "number"), ("join_max_error_rad", np.radians(45.0), "angle")],
+)
+def test_fsm_limits_take_a_positive_number_or_none_and_name_bad_values(name, default, what):
     from wbc.trifinger.benchmark import Pose
     from wbc.trifinger.fsm import TriFingerSystem
 
     goal = Pose(np.array([0.0, 0.0, 0.07]), np.array([1.0, 0.0, 0.0, 0.0]))
     system = TriFingerSystem(make_scene("cuboid"), goal, 4)
-    assert system.joined_retry_limit_s == 0.3  # the default
-    system.joined_retry_limit_s = 1
-    assert system.joined_retry_limit_s == 1.0 and isinstance(system.joined_retry_limit_s, float)
+    assert getattr(system, name) == pytest.approx(default)  # the default
+    setattr(system, name, 1)
+    assert getattr(system, name) == 1.0 and isinstance(getattr(system, name), float)
     for bad in (0.0, -0.3, float("nan"), float("inf"), "0.3", True):
-        with pytest.raises(InvalidInput, match="joined_retry_limit_s must be a finite number > 0"):
-            system.joined_retry_limit_s = bad
-        assert system.joined_retry_limit_s == 1.0  # unchanged
-    system.joined_retry_limit_s = None
-    assert system.joined_retry_limit_s is None
+        with pytest.raises(InvalidInput, match=f"{name} must be a finite {what} > 0"):
+            setattr(system, name, bad)
+        assert getattr(system, name) == 1.0  # unchanged
+    setattr(system, name, None)
+    assert getattr(system, name) is None
 
 
 def test_a_nudge_far_off_the_goal_does_not_join_the_grasp():
@@ -295,19 +299,3 @@ def test_a_nudge_far_off_the_goal_does_not_join_the_grasp():
     assert nudges and not any("joins the grasp" in e for e in events["default"]), events
     joins = [float(e.split(" s:")[0]) for e in events[None] if "joins the grasp" in e]
     assert len(joins) == 1 and 7.4 < joins[0] < 7.6, events
-
-
-def test_join_max_error_takes_a_positive_angle_or_none_and_names_bad_values():
-    from wbc.trifinger.benchmark import Pose
-    from wbc.trifinger.fsm import TriFingerSystem
-
-    goal = Pose(np.array([0.0, 0.0, 0.07]), np.array([1.0, 0.0, 0.0, 0.0]))
-    system = TriFingerSystem(make_scene("cuboid"), goal, 4)
-    system.join_max_error_rad = 1
-    assert system.join_max_error_rad == 1.0 and isinstance(system.join_max_error_rad, float)
-    for bad in (0.0, -0.5, float("nan"), float("inf"), "0.5", True):
-        with pytest.raises(InvalidInput, match="join_max_error_rad must be a finite angle > 0"):
-            system.join_max_error_rad = bad
-        assert system.join_max_error_rad == 1.0  # unchanged
-    system.join_max_error_rad = None
-    assert system.join_max_error_rad is None

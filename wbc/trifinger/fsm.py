@@ -258,6 +258,20 @@ class _NoProgress:
         return t - self.since >= self.seconds
 
 
+def _positive_or_none(value, name: str, what: str, unit: str) -> float | None:
+    """``value`` as a float if it is a finite real number > 0, None if None.
+
+    Raises:
+        InvalidInput: anything else (naming ``name``, ``what`` it must be and its ``unit``).
+    """
+    if value is None:
+        return None
+    number = isinstance(value, Real) and not isinstance(value, bool)
+    if not (number and np.isfinite(value) and value > 0):
+        raise InvalidInput(f"{name} must be a finite {what} > 0 [{unit}] or None, got {value!r}")
+    return float(value)
+
+
 def _via_points(start: np.ndarray, goal: np.ndarray) -> list[np.ndarray]:
     """Cuboid: the intermediate points [m] to try on the way from ``start`` to ``goal`` (the
     grid of _VIA_STEP_M within _VIA_RADIUS_M of the arena centre, at the height of ``start``),
@@ -588,15 +602,9 @@ class TriFingerSystem:
 
     @joined_retry_limit_s.setter
     def joined_retry_limit_s(self, limit_s: float | None) -> None:
-        if limit_s is not None:
-            number = isinstance(limit_s, Real) and not isinstance(limit_s, bool)
-            ok = number and np.isfinite(limit_s) and limit_s > 0
-            if not ok:
-                raise InvalidInput(
-                    f"joined_retry_limit_s must be a finite number > 0 [s] or None, got {limit_s!r}"
-                )
-            limit_s = float(limit_s)
-        self._joined_retry_limit_s = limit_s
+        self._joined_retry_limit_s = _positive_or_none(
+            limit_s, "joined_retry_limit_s", "number", "s"
+        )
 
     @property
     def join_max_error_rad(self) -> float | None:
@@ -606,14 +614,9 @@ class TriFingerSystem:
 
     @join_max_error_rad.setter
     def join_max_error_rad(self, angle_rad: float | None) -> None:
-        if angle_rad is not None:
-            number = isinstance(angle_rad, Real) and not isinstance(angle_rad, bool)
-            if not (number and np.isfinite(angle_rad) and angle_rad > 0):
-                raise InvalidInput(
-                    f"join_max_error_rad must be a finite angle > 0 [rad] or None, got {angle_rad!r}"
-                )
-            angle_rad = float(angle_rad)
-        self._join_max_error_rad = angle_rad
+        self._join_max_error_rad = _positive_or_none(
+            angle_rad, "join_max_error_rad", "angle", "rad"
+        )
 
     # ------------------------------------------------------------------ helpers
     def _object_rotation(self) -> np.ndarray:
