@@ -481,7 +481,7 @@ class TriFingerSystem:
         #: 0.0015 without: level 2 needs it (4 goals 0.0007 -> 0.002-0.006 without), but at
         #: level 3 goal 234 the damped hold at the goal oscillated (~2.5 Hz, growing) until
         #: the QP failed at 11.3 s (0.177; 0.0026 without): a finger held it with a joint at
-        #: its limit, which the limit check (below) now keeps out of the placements (0.0015)
+        #: its limit, which the limit check (below) keeps out of the placements (0.0015)
         self.swing_damping = self.cuboid_reach
         #: the cuboid: a placement whose finger would reach its contact (where it lies, or
         #: at the goal) with a joint within _LIMIT_MARGIN_RAD of a position limit is out of
@@ -489,10 +489,14 @@ class TriFingerSystem:
         #: finger 0 held the cuboid at the goal with its middle joint at its limit (0 rad):
         #: the QP could not realise the swing damping's force across the hinge line (the
         #: finger can move its tip one way only), the damped hold oscillated and failed
-        #: (0.177; 0.0015 with the check). On at levels 1-3: on the fresh goals 280-319, L1-3
-        #: 0.0069 / 0.0008 / 0.0011 without it, 0.0027 / 0.0008 / 0.0011 with it (L1 goal 310
-        #: 0.179 -> 0.0088, goals 298 and 303 0.0007 -> 0.002)
-        self.limit_check = self.cuboid_reach
+        #: (0.177; 0.0015 with the check). Off: on the fresh goals 280-319, L1-3 0.0069 /
+        #: 0.0008 / 0.0011 without it, 0.0027 / 0.0008 / 0.0011 with it (L1 goal 310 0.179 ->
+        #: 0.0088), but on the fresh goals 360-399 0.0027 / 0.0006 / 0.0031 without it, 0.0028
+        #: / 0.0154 / 0.0033 with it (L2 goal 361 0.0024 -> 0.59: the same first grasp and QP
+        #: failure, then a different placement whose Into timed out twice). The rule set
+        #: before the second run (the sum over both sets must go down) failed: 0.0152 without,
+        #: 0.0261 with. At level 4 (goals 180-219) 0.1998 with it against 0.1966
+        self.limit_check = False
         #: the cuboid at level 4, a goal hinge that swings it far as it leaves the table: turn
         #: it up about its far bottom edge first (:meth:`_pivot`), and allow hinges with a
         #: swing up to PIVOT_MAX_SWING_RAD. Lifted at once, L4 goal 51's 77-deg hinge swung
