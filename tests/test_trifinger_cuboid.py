@@ -865,9 +865,10 @@ def test_cuboid_placement_takes_fingers_that_can_press_into_their_faces():
 
     system, task, _ = _cuboid_system(3, 139)
     assert system.press_check
-    # that finger's joint was at its limit: the limit check (off by default) would reject
-    # that placement too; the press check alone is tested
-    assert not system.limit_check
+    # that finger's joint was at its limit: the limit check (on by default at the goal)
+    # could reject that placement too; off here, the press check alone is tested
+    system.limit_check = False
+    system._reach_now = system._reach_fn()
     start = task.start.position
     rotation = system.estimator.estimate.rotation
 
@@ -903,28 +904,23 @@ def test_cuboid_placement_keeps_the_joints_off_their_limits_at_the_goal():
     at the goal with finger 0's middle joint at its lower limit (the IK clips it there and
     still reaches the contact); in the episode the QP could not realise the swing damping
     across the hinge line and the hold oscillated until it failed (0.177). With
-    :attr:`TriFingerSystem.limit_check` (off by default) every joint of the placement's
-    postures, where it lies and at the goal, keeps _LIMIT_MARGIN_RAD from its limits."""
+    :attr:`TriFingerSystem.limit_check` every joint of the placement's posture at the goal
+    keeps _LIMIT_MARGIN_RAD from its limits."""
     from wbc.trifinger import fsm as fsm_module
 
     system, task, _ = _cuboid_system(3, 234)
-    assert not system.limit_check  # off by default (mixed on fresh goals)
+    assert system.limit_check  # on for the cuboid at levels 1-3
     rotation = system.estimator.estimate.rotation
     reach = system._finger_reach
 
     def least_room(plan) -> float:
-        room = np.inf
-        for position in (task.start.position, task.goal.position):
-            tips = system.home_tips.copy()
-            tips[list(plan.fingers)] = plan.tips_world(position, rotation)
-            q, residual = reach.solve(system._q, tips)
-            assert np.all(residual[list(plan.fingers)] < 0.004)  # reached
-            for f in plan.fingers:
-                j = slice(3 * f, 3 * f + 3)
-                room = min(
-                    room, float(np.min(np.minimum(q[j] - reach.lower[j], reach.upper[j] - q[j])))
-                )
-        return room
+        """The least room [rad] of a joint of the plan's fingers at the goal."""
+        tips = system.home_tips.copy()
+        tips[list(plan.fingers)] = plan.tips_world(task.goal.position, rotation)
+        q, residual = reach.solve(system._q, tips)
+        assert np.all(residual[list(plan.fingers)] < 0.004)  # reached
+        j = np.concatenate([np.arange(3 * f, 3 * f + 3) for f in plan.fingers])
+        return float(np.min(np.minimum(q[j] - reach.lower[j], reach.upper[j] - q[j])))
 
     plans = []
     for check in (False, True):

@@ -483,20 +483,22 @@ class TriFingerSystem:
         #: the QP failed at 11.3 s (0.177; 0.0026 without): a finger held it with a joint at
         #: its limit, which the limit check (below) keeps out of the placements (0.0015)
         self.swing_damping = self.cuboid_reach
-        #: the cuboid: a placement whose finger would reach its contact (where it lies, or
-        #: at the goal) with a joint within _LIMIT_MARGIN_RAD of a position limit is out of
-        #: reach (:meth:`~wbc.trifinger.reach.FingerReach.residuals`). At level 3 goal 234
-        #: finger 0 held the cuboid at the goal with its middle joint at its limit (0 rad):
-        #: the QP could not realise the swing damping's force across the hinge line (the
-        #: finger can move its tip one way only), the damped hold oscillated and failed
-        #: (0.177; 0.0015 with the check). Off: on the fresh goals 280-319, L1-3 0.0069 /
-        #: 0.0008 / 0.0011 without it, 0.0027 / 0.0008 / 0.0011 with it (L1 goal 310 0.179 ->
-        #: 0.0088), but on the fresh goals 360-399 0.0027 / 0.0006 / 0.0031 without it, 0.0028
-        #: / 0.0154 / 0.0033 with it (L2 goal 361 0.0024 -> 0.59: the same first grasp and QP
-        #: failure, then a different placement whose Into timed out twice). The rule set
-        #: before the second run (the sum over both sets must go down) failed: 0.0152 without,
-        #: 0.0261 with. At level 4 (goals 180-219) 0.1998 with it against 0.1966
-        self.limit_check = False
+        #: the cuboid at levels 1-3: a placement whose finger would reach its contact at the
+        #: end of the move (the goal, an intermediate point) with a joint within
+        #: _LIMIT_MARGIN_RAD of a position limit is out of reach
+        #: (:meth:`~wbc.trifinger.reach.FingerReach.residuals`). At level 3 goal 234 finger 0
+        #: held the cuboid at the goal with its middle joint at its limit (0 rad): the QP
+        #: could not realise the swing damping's force across the hinge line (the finger can
+        #: move its tip one way only), the damped hold oscillated and failed (0.177; 0.0015
+        #: with the check). Checked where it lies too, it was mixed: fresh goals 280-319 L1-3
+        #: 0.0069 / 0.0008 / 0.0011 -> 0.0027 / 0.0008 / 0.0011, but 360-399 0.0027 / 0.0006 /
+        #: 0.0031 -> 0.0028 / 0.0154 / 0.0033 (L2 goal 361 0.0024 -> 0.59: after a QP failure
+        #: a different placement, whose Into timed out twice). At the end of the move only,
+        #: goals 234 / 310 / 361 give 0.0015 / 0.0088 / 0.0024 (the variant was chosen on
+        #: them), and the fresh goals 400-439, measured after, 0.0025 / 0.0007 / 0.0048
+        #: without it, 0.0024 / 0.0007 / 0.0016 with it (L3 goal 406 0.126 -> 0.0008). Off at
+        #: level 4 (checked at both ends, goals 180-219: 0.1998 against 0.1966)
+        self.limit_check = self.cuboid_reach
         #: the cuboid at level 4, a goal hinge that swings it far as it leaves the table: turn
         #: it up about its far bottom edge first (:meth:`_pivot`), and allow hinges with a
         #: swing up to PIVOT_MAX_SWING_RAD. Lifted at once, L4 goal 51's 77-deg hinge swung
@@ -1002,7 +1004,9 @@ class TriFingerSystem:
         if hold and self.hold_check:
             weight = self.ctrl.object_mass * GRAVITY_MPS2
             hold_force = (self.gains.squeeze_force_N, 0.5 * weight)
-        margin = _LIMIT_MARGIN_RAD if self.limit_check else 0.0
+        # the limit check at the end of a move (the goal, an intermediate point), where the
+        # fingers must follow the held object, not where it lies (where they reach it only)
+        margin = _LIMIT_MARGIN_RAD if self.limit_check and position is not None else 0.0
 
         def reach(i: int, points: np.ndarray) -> np.ndarray:
             key = (i, np.asarray(points, dtype=float).tobytes())
