@@ -1660,9 +1660,8 @@ class TriFingerSystem:
                 return
             tip, n = contact
             gate = self.join_max_error_rad
-            self._nudge_joins = self.three_finger_hold and (
-                gate is None or self._goal_error() < gate
-            )
+            goal_err = self._goal_error()
+            self._nudge_joins = self.three_finger_hold and (gate is None or goal_err < gate)
             self._nudge = Nudge.plan(
                 tip,
                 n,
@@ -1671,7 +1670,7 @@ class TriFingerSystem:
                 self.ctrl.object_half_sizes,
                 hinge,
                 self.gains.tip_speed_mps,
-                self._goal_error(),
+                goal_err,
                 _ABOVE_M,
                 press_m=_PRESS_M if self._nudge_joins else None,
                 press_speed_mps=_PRESS_SPEED_MPS,
