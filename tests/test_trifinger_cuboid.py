@@ -158,7 +158,7 @@ def test_cuboid_out_of_reach_goal_is_carried_to_a_reachable_point_first():
     assert yaw == 0.0  # a point is found with the cuboid turned as it is
     assert abs(via[2] - start[2]) < 1e-12 and np.linalg.norm(via[:2]) <= 0.08 + 1e-9
     first = system._two_finger_plan(start, via, system._reach_now, 0.02)
-    second = system._two_finger_plan(via, goal, system._reach_fn(via))
+    second = system._two_finger_plan(via, goal, system._reach_fn(via, move_end=True))
     assert first.unreachable == 0 and second.unreachable == 0
     for plan, ends in ((first, (start, via)), (second, (via, goal))):
         for p in ends:
@@ -189,7 +189,11 @@ def test_cuboid_is_turned_on_the_carry_when_no_point_works_as_it_is():
     turned = pin.exp3(np.array([0.0, 0.0, yaw])) @ rotation
     first = system._two_finger_plan(start, via, system._reach_now, 0.02, end_rotation=turned)
     second = system._two_finger_plan(
-        via, goal, system._reach_fn(via, turned), start_rotation=turned, end_rotation=turned
+        via,
+        goal,
+        system._reach_fn(via, turned, move_end=True),
+        start_rotation=turned,
+        end_rotation=turned,
     )
     assert first.unreachable == 0 and second.unreachable == 0
     for plan, ends in (
@@ -256,7 +260,7 @@ def test_cuboid_whose_long_faces_are_out_of_reach_is_slid_by_its_end_faces_first
     assert np.all(np.abs(slide.normals_local[:, 1]) == 1.0)  # the end faces
     for p in (start, via):
         assert np.all(_reached_by_ik(system, slide.fingers, slide.tips_world(p, rotation)) < 1e-3)
-    then = system._two_finger_plan(via, goal_p, system._reach_fn(via))
+    then = system._two_finger_plan(via, goal_p, system._reach_fn(via, move_end=True))
     assert then.unreachable == 0
     system._make_primitives()
     assert [p.kind for p in system.primitives] == ["centre", "goal"]

@@ -428,7 +428,7 @@ def test_cube_goal_grasp_is_checked_for_reach_at_the_goal():
         system._enter_align()
         prim = system._current_primitive()
         assert prim.kind == "goal" and rotation_angles(prim.rotation, goal_rotation[None])[0] < 1e-6
-        reach = system._reach_fn(task.goal.position, goal_rotation)
+        reach = system._reach_fn(task.goal.position, goal_rotation, move_end=True)
         at_goal = task.goal.position + system.plan.tips_local @ goal_rotation.T
         res = [reach(i, at_goal[k][None])[0] for k, i in enumerate(system.plan.fingers)]
         return int(np.sum(np.asarray(res) > REACH_TOLERANCE_M)), system.plan.unreachable

@@ -785,9 +785,10 @@ class TriFingerSystem:
         reach = self._reach_now
         checks = [None]
         if reach is not None:
-            checks = [self._reach_fn(self.goal.position, hold=True)]
+            goal = self.goal.position
+            checks = [self._reach_fn(goal, hold=True, move_end=True)]
             if self.goal_link_check:
-                checks.insert(0, self._reach_fn(self.goal.position, self.goal_rotation, True))
+                checks.insert(0, self._reach_fn(goal, self.goal_rotation, hold=True, move_end=True))
         options = self._hinge_options(est.rotation, est.position, max_swing)
         for reach_at_goal in checks:
             for _, axis, offset in options:
@@ -942,7 +943,7 @@ class TriFingerSystem:
                 goal_position=at if moving else None,
                 goal_rotation=end,
                 reach=reach,
-                reach_at_goal=self._reach_fn(at, end) if moving else None,
+                reach_at_goal=self._reach_fn(at, end, move_end=True) if moving else None,
             )
             if plan.unreachable or self._failed(plan) or self._rolls_off(plan, long, at, end):
                 continue
@@ -986,12 +987,17 @@ class TriFingerSystem:
         position: np.ndarray | None = None,
         rotation: np.ndarray | None = None,
         hold: bool = False,
+        move_end: bool = False,
     ):
         """Level 4 and the cuboid: ``reach(finger, points)`` for :func:`plan_grasp` (IK from
         the current configuration; a posture whose lower link runs into the object, at
         ``position`` [m] in ``rotation`` (default: where it is, in its orientation now), is
         out of reach; with ``hold`` and :attr:`hold_check`, so is one that cannot hold it
-        there, squeezed with the grasp's force and carrying half its weight), or None."""
+        there, squeezed with the grasp's force and carrying half its weight; with
+        ``move_end`` (the end of a move: the goal, an intermediate point) and
+        :attr:`limit_check`, so is one with a joint within _LIMIT_MARGIN_RAD of a position
+        limit, where the fingers must follow the held object; where it lies they only reach
+        it), or None."""
         if not self.reach_check or (self.level != 4 and not self.cuboid_reach):
             return None
         est = self.estimator.estimate
@@ -1004,9 +1010,7 @@ class TriFingerSystem:
         if hold and self.hold_check:
             weight = self.ctrl.object_mass * GRAVITY_MPS2
             hold_force = (self.gains.squeeze_force_N, 0.5 * weight)
-        # the limit check at the end of a move (the goal, an intermediate point), where the
-        # fingers must follow the held object, not where it lies (where they reach it only)
-        margin = _LIMIT_MARGIN_RAD if self.limit_check and position is not None else 0.0
+        margin = _LIMIT_MARGIN_RAD if self.limit_check and move_end else 0.0
 
         def reach(i: int, points: np.ndarray) -> np.ndarray:
             key = (i, np.asarray(points, dtype=float).tobytes())
@@ -1115,7 +1119,8 @@ class TriFingerSystem:
         beyond = end.copy()
         if n > 1e-6:
             beyond[:2] += margin_m * d / n
-        at_end, past = self._reach_fn(end, rotation), self._reach_fn(beyond, rotation)
+        at_end = self._reach_fn(end, rotation, move_end=True)
+        past = self._reach_fn(beyond, rotation, move_end=True)
         if at_end is None:
             return None
 
@@ -1149,10 +1154,12 @@ class TriFingerSystem:
                 first = self._two_finger_plan(start, via, reach, _VIA_MARGIN_M, end_rotation=turned)
                 if first.unreachable:
                     continue
+                # (the via point ends the carry there, so it has the end-of-move check for
+                # the second grasp too)
                 second = self._two_finger_plan(
                     via,
                     goal,
-                    self._reach_fn(via, turned),
+                    self._reach_fn(via, turned, move_end=True),
                     start_rotation=turned,
                     end_rotation=turned,
                 )
@@ -1178,7 +1185,8 @@ class TriFingerSystem:
             slide = self._two_finger_plan(start, via, reach, _VIA_MARGIN_M, pair_axis=ends)
             if slide.unreachable:
                 continue
-            if self._two_finger_plan(via, goal, self._reach_fn(via)).unreachable == 0:
+            at_via = self._reach_fn(via, move_end=True)  # where the slide ends, as above
+            if self._two_finger_plan(via, goal, at_via).unreachable == 0:
                 return via
         return None
 
@@ -1326,7 +1334,7 @@ class TriFingerSystem:
             facing = _FACING_COS if reach_goal is not None else None
         elif self.cube_goal_reach and prim.kind == "goal" and self._reach_now is not None:
             goal_r = prim.rotation
-            reach_goal = self._reach_fn(prim.position, goal_r)
+            reach_goal = self._reach_fn(prim.position, goal_r, move_end=True)
         if self._hinge_plan is None:
             self.plan = plan_grasp(
                 self.ctrl.object_half_sizes,
