@@ -936,3 +936,37 @@ def test_cuboid_placement_keeps_the_joints_off_their_limits_at_the_goal():
     assert unchecked.fingers == (0, 2) and least_room(unchecked) < 1e-6
     assert checked.unreachable == 0 and checked.fingers != unchecked.fingers
     assert least_room(checked) >= fsm_module._LIMIT_MARGIN_RAD
+
+
+def test_level4_goal_hinge_contacts_are_moved_against_their_predicted_rolling():
+    """``TriFingerSystem.roll_compensation`` (on by default since the fresh L4 goals 300-459:
+    0.1525 -> 0.1398 over 160 goals): fresh L4 goal 369's first grasp is a goal hinge whose
+    tips the rolling prediction moves by several mm on the way to the goal; with the
+    compensation its contacts are the planned ones moved against that prediction
+    (:func:`compensated_contacts`), without it they are the planned ones."""
+    from wbc.trifinger.hinge import compensated_contacts
+
+    plans = {}
+    for on in (True, False):
+        system, _, _ = _cuboid_system(4, 369)
+        assert system.roll_compensation
+        system.roll_compensation = on
+        system._enter_align()
+        assert system.plan is system._hinge_plan
+        assert [p.kind for p in system.primitives] == ["goal"]
+        plans[on] = system.plan
+    off = plans[False]
+    axis = int(np.argmax(np.abs(off.normals_local[0])))
+    shifts = system._rolling(off, axis, system.goal.position, system.goal_rotation)
+    assert np.max(np.abs(shifts)) > 0.003  # several mm of predicted rolling
+    points, tips = compensated_contacts(
+        system.ctrl.object_half_sizes,
+        axis,
+        off.points_local,
+        off.normals_local,
+        shifts,
+        system.ctrl.tip_radius,
+    )
+    np.testing.assert_allclose(plans[True].points_local, points, atol=1e-12)
+    np.testing.assert_allclose(plans[True].tips_local, tips, atol=1e-12)
+    assert np.max(np.abs(plans[True].points_local - off.points_local)) > 0.002

@@ -60,7 +60,10 @@ it hangs at rest from the line, and lifted from there. A hinge or roll whose fin
 roll more than 10 mm past a face's edge as the line through them turns in the hand (the tips'
 frames from the fingers' IK at both ends, :func:`~wbc.trifinger.hinge.rolling_shifts`) is
 passed over, and a roll whose goal hinges all would is taken last; if every one would, the
-first after all; a hinge or roll grasp that failed is not planned again. Held at the goal
+first after all; a hinge or roll grasp that failed is not planned again. The goal hinge's
+contacts are moved against their predicted rolling (:attr:`TriFingerSystem.roll_compensation`,
+:func:`~wbc.trifinger.hinge.compensated_contacts`), so that they roll to the planned places,
+opposite each other. Held at the goal
 more than 0.1 rad off about the hinge line, the resting finger nudges it: with
 ``three_finger_hold`` (the default) and the cuboid less than ``join_max_error_rad`` (45 deg)
 off its goal orientation it presses into a face until its sensor feels it, and its contact
@@ -442,11 +445,17 @@ class TriFingerSystem:
         #: (:meth:`_rolls_off`)
         self.rolling_check = True
         #: the cuboid at level 4, a goal hinge: its contacts moved against their predicted
-        #: rolling (:meth:`_compensated`). Off: on the 20 level-4 goals mean 0.0702 ->
-        #: 0.0859 with it (goals 3 / 4 / 7 0.028 / 0.045 / 0.117 -> 0.012 / 0.021 / 0.027,
-        #: but 0 / 6 / 18 0.008 / 0.014 / 0.051 -> 0.027 / 0.026 / 0.087 and goal 2, after
-        #: drops, 0.060 -> 0.43); compensating only predicted rolls <= 8 mm: 0.0898
-        self.roll_compensation = False
+        #: rolling (:meth:`_compensated`), so that they arrive opposite each other where the
+        #: hinge offset hangs it in the goal orientation (contacts that are not opposite put
+        #: the two-contact grasp's forces on the friction cone; fresh goal 226, whose plan
+        #: is not compensated, ends 64 deg off that way). Measured on fresh goals at 469a262
+        #: (session 30): 300-339 / 340-379 0.1612 / 0.1249 -> 0.1527 / 0.0999, and on 380-419,
+        #: by a rule set before that run (its mean must go down), 0.1726 -> 0.1580 (success
+        #: 25 -> 38 %). It had been off since an early version, on the 20 evaluation goals:
+        #: mean 0.0702 -> 0.0859 there (goals 3 / 4 / 7 0.028 / 0.045 / 0.117 -> 0.012 /
+        #: 0.021 / 0.027, but 0 / 6 / 18 0.008 / 0.014 / 0.051 -> 0.027 / 0.026 / 0.087 and
+        #: goal 2, after drops, 0.060 -> 0.43); compensating only predicted rolls <= 8 mm: 0.0898
+        self.roll_compensation = True
         #: the cuboid at level 4, a goal hinge: first look for one whose fingers' lower links
         #: clear the cuboid at the goal pose in the goal orientation, then (none found) for one
         #: that clears it at the goal in its orientation now. L4 goal 7 after its roll: finger
