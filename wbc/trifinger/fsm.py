@@ -63,7 +63,7 @@ passed over, and a roll whose goal hinges all would is taken last; if every one 
 first after all; a hinge or roll grasp that failed is not planned again. The goal hinge's
 contacts are moved against their predicted rolling (:attr:`TriFingerSystem.roll_compensation`,
 :func:`~wbc.trifinger.hinge.compensated_contacts`), so that they roll to the planned places,
-opposite each other. Held at the goal
+opposite each other (not if the moved tips would come nearer the table). Held at the goal
 more than 0.1 rad off about the hinge line, the resting finger nudges it: with
 ``three_finger_hold`` (the default) and the cuboid less than ``join_max_error_rad`` (45 deg)
 off its goal orientation it presses into a face until its sensor feels it, and its contact
