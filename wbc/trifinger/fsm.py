@@ -452,15 +452,12 @@ class TriFingerSystem:
         #: the cuboid at level 4, a goal hinge: its contacts moved against their predicted
         #: rolling (:meth:`_compensated`), so that they arrive opposite each other where the
         #: hinge offset hangs it in the goal orientation (contacts that are not opposite put
-        #: the two-contact grasp's forces on the friction cone; fresh goal 226, its plan not
-        #: compensated, ended 64 deg off that way). Measured on fresh goals at 469a262
+        #: the two-contact grasp's forces on the friction cone; fresh goal 226, whose plan
+        #: is not compensated, ends 64 deg off that way). Measured on fresh goals at 469a262
         #: (session 30): 300-339 / 340-379 0.1612 / 0.1249 -> 0.1527 / 0.0999, and on 380-419,
         #: by a rule set before that run (its mean must go down), 0.1726 -> 0.1580 (success
-        #: 25 -> 38 %); with a part of the prediction where all of it would take a tip near
-        #: the table (_COMPENSATION_SHARES) 0.1401 / 0.0976 on 300-379, and on 460-499 (the
-        #: same kind of rule) 0.1178 -> 0.0977. It had been off since an early version, on
-        #: the 20 evaluation goals: mean 0.0702 -> 0.0859 there (goals 3 / 4 / 7 0.028 /
-        #: 0.045 / 0.117 -> 0.012 /
+        #: 25 -> 38 %). It had been off since an early version, on the 20 evaluation goals:
+        #: mean 0.0702 -> 0.0859 there (goals 3 / 4 / 7 0.028 / 0.045 / 0.117 -> 0.012 /
         #: 0.021 / 0.027, but 0 / 6 / 18 0.008 / 0.014 / 0.051 -> 0.027 / 0.026 / 0.087 and
         #: goal 2, after drops, 0.060 -> 0.43); compensating only predicted rolls <= 8 mm: 0.0898
         self.roll_compensation = True
