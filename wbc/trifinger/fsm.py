@@ -63,8 +63,7 @@ passed over, and a roll whose goal hinges all would is taken last; if every one 
 first after all; a hinge or roll grasp that failed is not planned again. The goal hinge's
 contacts are moved against their predicted rolling (:attr:`TriFingerSystem.roll_compensation`,
 :func:`~wbc.trifinger.hinge.compensated_contacts`), so that they roll to the planned places,
-opposite each other (by a part of the prediction if all of it would take a tip nearer the
-table). Held at the goal
+opposite each other (not if the moved tips would come nearer the table). Held at the goal
 more than 0.1 rad off about the hinge line, the resting finger nudges it: with
 ``three_finger_hold`` (the default) and the cuboid less than ``join_max_error_rad`` (45 deg)
 off its goal orientation it presses into a face until its sensor feels it, and its contact
@@ -179,10 +178,6 @@ _PIVOT_RATE_RADPS = 1.0  # cuboid L4: the pivot's mean rate [rad/s]
 #: the signs of a box's eight corners in its frame
 _CORNER_SIGNS = np.array([[i, j, k] for i in (-1, 1) for j in (-1, 1) for k in (-1, 1)])
 _SAME_PLAN_M = 0.003  # cuboid L4: contacts this close (object frame): the same grasp [m]
-# cuboid L4 (TriFingerSystem.roll_compensation): the shares of the predicted rolling tried,
-# largest first, until the moved tips keep clear of the table. All or nothing, fresh goals
-# 300-339 / 340-379 0.1527 / 0.0999; with the smaller shares 0.1401 / 0.0976
-_COMPENSATION_SHARES = (1.0, 0.75, 0.5, 0.25)
 # cuboid L4: a nudging fingertip pressing into its face joins the grasp once its sensor
 # feels this share of the touch threshold (a free tip's position task pushes weakly: 20 mm
 # into the face, L4 goal 9's tip felt 0.04 N)
@@ -844,26 +839,23 @@ class TriFingerSystem:
         predicted on the way to the goal (:meth:`_rolling`,
         :func:`~wbc.trifinger.hinge.compensated_contacts`), so that they arrive where the
         hinge offset hangs it in the goal orientation; ``plan`` itself without the reach
-        check. A moved tip may not come closer to the table than the planned ones (or than
-        14 mm): then the largest of _COMPENSATION_SHARES of the predicted rolling whose tips
-        keep that, or ``plan`` itself if none does."""
+        check or if a moved tip would come closer to the table than the planned ones."""
         if not self.reach_check:
             return plan
         est = self.estimator.estimate
         shifts = self._rolling(plan, axis, self.goal.position, self.goal_rotation)
-        low = min(float(np.min((est.position + plan.tips_local @ est.rotation.T)[:, 2])), 0.014)
-        for share in _COMPENSATION_SHARES:
-            points, tips = compensated_contacts(
-                self.ctrl.object_half_sizes,
-                axis,
-                plan.points_local,
-                plan.normals_local,
-                share * shifts,
-                self.ctrl.tip_radius,
-            )
-            if float(np.min((est.position + tips @ est.rotation.T)[:, 2])) >= low:
-                return replace(plan, points_local=points, tips_local=tips)
-        return plan
+        points, tips = compensated_contacts(
+            self.ctrl.object_half_sizes,
+            axis,
+            plan.points_local,
+            plan.normals_local,
+            shifts,
+            self.ctrl.tip_radius,
+        )
+        low = float(np.min((est.position + plan.tips_local @ est.rotation.T)[:, 2]))
+        if float(np.min((est.position + tips @ est.rotation.T)[:, 2])) < min(low, 0.014):
+            return plan
+        return replace(plan, points_local=points, tips_local=tips)
 
     def _rolls_off(
         self,
