@@ -970,3 +970,37 @@ def test_level4_goal_hinge_contacts_are_moved_against_their_predicted_rolling():
     np.testing.assert_allclose(plans[True].points_local, points, atol=1e-12)
     np.testing.assert_allclose(plans[True].tips_local, tips, atol=1e-12)
     assert np.max(np.abs(plans[True].points_local - off.points_local)) > 0.002
+
+
+def test_level4_goal_hinge_compensation_is_scaled_down_to_keep_the_tips_off_the_table():
+    """Fresh L4 goal 226: moved against all of its predicted rolling, the goal hinge's tips
+    would be 6 mm above the table (the bound is 14 mm); the plan takes the largest share of
+    the compensation (of 1, 0.75, 0.5, 0.25) whose tips stay above the bound, not none."""
+    from wbc.trifinger.hinge import compensated_contacts
+
+    plans = {}
+    for on in (True, False):
+        system, _, _ = _cuboid_system(4, 226)
+        system.roll_compensation = on
+        system._enter_align()
+        assert system.plan is system._hinge_plan
+        plans[on] = system.plan
+    off, est = plans[False], system.estimator.estimate
+    axis = int(np.argmax(np.abs(off.normals_local[0])))
+    shifts = system._rolling(off, axis, system.goal.position, system.goal_rotation)
+
+    def lowest(tips):
+        return float(np.min((est.position + tips @ est.rotation.T)[:, 2]))
+
+    args = (system.ctrl.object_half_sizes, axis, off.points_local, off.normals_local)
+    full = compensated_contacts(*args, shifts, system.ctrl.tip_radius)[1]
+    assert lowest(full) < 0.014 <= lowest(off.tips_local)
+    shares = [
+        s
+        for s in (0.75, 0.5, 0.25)
+        if lowest(compensated_contacts(*args, s * shifts, system.ctrl.tip_radius)[1]) >= 0.014
+    ]
+    assert shares
+    points, tips = compensated_contacts(*args, shares[0] * shifts, system.ctrl.tip_radius)
+    np.testing.assert_allclose(plans[True].points_local, points, atol=1e-12)
+    assert lowest(plans[True].tips_local) >= 0.014

@@ -167,14 +167,15 @@ def test_level4_cuboid_hung_far_below_its_tips_is_not_taken_for_dropped():
 
 def test_level4_cuboid_failed_hinge_is_not_planned_again():
     """A goal hinge that failed in this episode is passed over the next time (L4 goal 51's
-    first hinge), the same grasp within 3 mm too; with avoid_failed off it is planned again."""
+    first hinge), the same grasp within 3 mm too; with avoid_failed off it is planned again.
+    A failure is remembered by the plan before the roll compensation."""
     from dataclasses import replace
 
     system, _, _ = _cuboid_system(4, 51)
-    first = system._cuboid_hinge()
-    assert first is not None and not system._failed(first)
-    system._failed_plans.append(replace(first, points_local=first.points_local + 0.002))
-    assert system._failed(first)
+    planned, first = system._cuboid_hinge_planned()
+    assert not system._failed(planned)
+    system._failed_plans.append(replace(planned, points_local=planned.points_local + 0.002))
+    assert system._failed(planned)
     again = system._cuboid_hinge()
     assert again is None or not (
         again.fingers == first.fingers and np.allclose(again.points_local, first.points_local)
@@ -188,7 +189,8 @@ def test_level4_cuboid_failed_hinge_is_not_planned_again():
 def test_level4_cuboid_hinge_that_failed_in_the_episode_is_remembered():
     """L4 goal 33 (held out) for 10.3 s: after a roll, its goal hinge puts a tip on the top
     edge and the QP has no solution at once (9.8 s); that plan is remembered and the next
-    plan is another (before: the same hinge four times, failing each time)."""
+    plan is another (before: the same hinge four times, failing each time). Plans are
+    remembered and compared before the roll compensation."""
     from wbc.trifinger.benchmark import goal_set
     from wbc.trifinger.episode import EpisodeConfig, run_episode
 
@@ -197,17 +199,19 @@ def test_level4_cuboid_hinge_that_failed_in_the_episode_is_remembered():
 
     def record(t, plant, system):
         if system.state == "align" and (not plans or plans[-1][1] is not system.plan):
-            plans.append((t, system.plan, system))
+            plans.append((t, system.plan, system._hinge_planned or system.plan, system))
 
     config = EpisodeConfig(object="cuboid", seconds=10.3, stop_when_held=False, record=False)
     result = run_episode(task, config, on_tick=record)
     failures = [h for h in result.history if h.reason.startswith("fail")]
     assert len(failures) == 1 and failures[0].src == "goal", result.history
-    system = plans[-1][2]
+    system = plans[-1][3]
     (failed,) = system._failed_plans
-    before = [p for t, p, _ in plans if t < failures[0].t]
-    after = [p for t, p, _ in plans if t > failures[0].t]
-    assert before[-1] is failed and after
+    before = [(taken, p) for t, taken, p, _ in plans if t < failures[0].t]
+    after = [p for t, _, p, _ in plans if t > failures[0].t]
+    assert before[-1][1] is failed and after
+    # the hinge that failed was compensated: its contacts as taken are not those remembered
+    assert np.max(np.abs(before[-1][0].points_local - failed.points_local)) > 1e-3
     assert not (
         after[0].fingers == failed.fingers
         and np.allclose(after[0].points_local, failed.points_local, atol=0.003)

@@ -209,7 +209,9 @@ def test_level4_cuboid_third_finger_joins_without_qp_failures():
     default) every tick has a solution. After 0.3 s of such ticks in a row
     (``joined_retry_limit_s``, the default) the system goes back to Reset; with no limit the
     grasp goes on. Without the retry, ten failed ticks in a row send it back to Reset
-    (7.27 s)."""
+    (7.27 s). The episode is the one the retry was found on: its goal hinge's contacts
+    compensated all or not at all (the shares (1.0,)); with the smaller shares (the default)
+    the join comes later and not every tick after it needs the retry."""
     from wbc.trifinger.benchmark import goal_set
     from wbc.trifinger.episode import EpisodeConfig, run_episode
 
@@ -224,6 +226,7 @@ def test_level4_cuboid_third_finger_joins_without_qp_failures():
             if t < 0.0015:
                 # its nudge begins 46 deg off the goal: the join gate (45 deg) would keep it out
                 system.join_max_error_rad = None
+                system.roll_compensation_shares = (1.0,)
                 system.ctrl.gains = system.ctrl.gains.replace(joined_retry_regularization=eps)
                 if limit_s is None:
                     system.joined_retry_limit_s = None

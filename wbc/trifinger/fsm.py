@@ -63,7 +63,8 @@ passed over, and a roll whose goal hinges all would is taken last; if every one 
 first after all; a hinge or roll grasp that failed is not planned again. The goal hinge's
 contacts are moved against their predicted rolling (:attr:`TriFingerSystem.roll_compensation`,
 :func:`~wbc.trifinger.hinge.compensated_contacts`), so that they roll to the planned places,
-opposite each other (not if the moved tips would come nearer the table). Held at the goal
+opposite each other (by a part of the prediction if all of it would take a tip nearer the
+table). Held at the goal
 more than 0.1 rad off about the hinge line, the resting finger nudges it: with
 ``three_finger_hold`` (the default) and the cuboid less than ``join_max_error_rad`` (45 deg)
 off its goal orientation it presses into a face until its sensor feels it, and its contact
@@ -178,6 +179,11 @@ _PIVOT_RATE_RADPS = 1.0  # cuboid L4: the pivot's mean rate [rad/s]
 #: the signs of a box's eight corners in its frame
 _CORNER_SIGNS = np.array([[i, j, k] for i in (-1, 1) for j in (-1, 1) for k in (-1, 1)])
 _SAME_PLAN_M = 0.003  # cuboid L4: contacts this close (object frame): the same grasp [m]
+# cuboid L4 (TriFingerSystem.roll_compensation_shares): the shares of the predicted rolling
+# tried, largest first, until the moved tips keep clear of the table. All or nothing, fresh
+# goals 300-339 / 340-379 / 500-539 0.1527 / 0.0999 / 0.1768; with the smaller shares (and
+# failures remembered by the plan before compensation) 0.1401 / 0.0954 / 0.1715
+_COMPENSATION_SHARES = (1.0, 0.75, 0.5, 0.25)
 # cuboid L4: a nudging fingertip pressing into its face joins the grasp once its sensor
 # feels this share of the touch threshold (a free tip's position task pushes weakly: 20 mm
 # into the face, L4 goal 9's tip felt 0.04 N)
@@ -437,6 +443,9 @@ class TriFingerSystem:
         #: cuboid, levels 1-3: the turn about the vertical [rad] of the carry to ``_last_via``
         self._via_yaw = 0.0
         self._hinge_plan: GraspPlan | None = None
+        #: the cuboid at level 4: ``_hinge_plan`` before the roll compensation (a failed
+        #: one is remembered by it in ``_failed_plans``)
+        self._hinge_planned: GraspPlan | None = None
         self._rolls = 0
         #: the cuboid at level 4, hung at the goal: the resting finger nudges it about the
         #: hinge line towards the goal orientation (:meth:`_nudge`)
@@ -456,6 +465,9 @@ class TriFingerSystem:
         #: 0.021 / 0.027, but 0 / 6 / 18 0.008 / 0.014 / 0.051 -> 0.027 / 0.026 / 0.087 and
         #: goal 2, after drops, 0.060 -> 0.43); compensating only predicted rolls <= 8 mm: 0.0898
         self.roll_compensation = True
+        #: with :attr:`roll_compensation`: the shares of the predicted rolling tried, largest
+        #: first, until the moved tips keep clear of the table (``(1.0,)``: all or nothing)
+        self.roll_compensation_shares: tuple[float, ...] = _COMPENSATION_SHARES
         #: the cuboid at level 4, a goal hinge: first look for one whose fingers' lower links
         #: clear the cuboid at the goal pose in the goal orientation, then (none found) for one
         #: that clears it at the goal in its orientation now. L4 goal 7 after its roll: finger
@@ -649,7 +661,7 @@ class TriFingerSystem:
 
     def _make_primitives(self) -> None:
         est = self.estimator.estimate
-        self._hinge_plan = None
+        self._hinge_plan = self._hinge_planned = None
         if self.cuboid_l4:
             self._cuboid_l4_primitives()
             return
@@ -717,8 +729,9 @@ class TriFingerSystem:
         """The cuboid at level 4: the goal hinge where it lies, else a roll first, else a
         hinge with a larger swing, else carried to the goal at the best yaw."""
         est = self.estimator.estimate
-        self._hinge_plan = self._cuboid_hinge()
-        if self._hinge_plan is not None:
+        pair = self._cuboid_hinge_planned()
+        if pair is not None:
+            self._hinge_planned, self._hinge_plan = pair
             self.primitives = [
                 Primitive("goal", self.goal.position, self.goal_rotation, None, False)
             ]
@@ -726,8 +739,9 @@ class TriFingerSystem:
         roll = self._cuboid_roll() if self._rolls < MAX_ROLLS else None
         if roll is None:
             # no roll helps (the goal stands it on an end): a hinge with a larger swing
-            self._hinge_plan = self._cuboid_hinge(max(HINGE_LAST_SWING_RAD, self._max_swing()))
-            if self._hinge_plan is not None:
+            pair = self._cuboid_hinge_planned(max(HINGE_LAST_SWING_RAD, self._max_swing()))
+            if pair is not None:
+                self._hinge_planned, self._hinge_plan = pair
                 self.primitives = [
                     Primitive("goal", self.goal.position, self.goal_rotation, None, False)
                 ]
@@ -736,6 +750,7 @@ class TriFingerSystem:
             # no hinge from this face: roll it onto the long face that has one (hung
             # from its end faces, it swings over as it comes off the table), put it down
             self._hinge_plan, rolled, at = roll
+            self._hinge_planned = self._hinge_plan
             self.primitives = [Primitive("turn", at, rolled, None, True)]
             return
         if self.rolling_check:
@@ -788,8 +803,18 @@ class TriFingerSystem:
         """The cuboid at level 4: the first of :meth:`_hinge_options` (swing at most
         ``max_swing`` [rad], default :meth:`_max_swing`) where it lies that both fingers
         reach, here and at the goal pose, their lower links clear of the cuboid there (see
-        :attr:`goal_link_check`), and that has not failed (:meth:`_failed`). None if there
+        :attr:`goal_link_check`), and that has not failed (:meth:`_failed`), with its
+        contacts moved against their rolling (:attr:`roll_compensation`). None if there
         is none."""
+        pair = self._cuboid_hinge_planned(max_swing)
+        return None if pair is None else pair[1]
+
+    def _cuboid_hinge_planned(
+        self, max_swing: float | None = None
+    ) -> tuple[GraspPlan, GraspPlan] | None:
+        """:meth:`_cuboid_hinge` as (the plan before the roll compensation, the plan to
+        take). The first is what a failure is remembered by (:meth:`_failed`): the
+        candidates it is compared with are not compensated either."""
         est = self.estimator.estimate
         reach = self._reach_now
         checks = [None]
@@ -818,7 +843,7 @@ class TriFingerSystem:
                     and not self._failed(plan)
                     and not self._rolls_off(plan, axis, self.goal.position, self.goal_rotation)
                 ):
-                    return self._compensated(plan, axis) if self.roll_compensation else plan
+                    return plan, self._compensated(plan, axis) if self.roll_compensation else plan
         return None
 
     def _failed(self, plan: GraspPlan) -> bool:
@@ -839,23 +864,26 @@ class TriFingerSystem:
         predicted on the way to the goal (:meth:`_rolling`,
         :func:`~wbc.trifinger.hinge.compensated_contacts`), so that they arrive where the
         hinge offset hangs it in the goal orientation; ``plan`` itself without the reach
-        check or if a moved tip would come closer to the table than the planned ones."""
+        check. A moved tip may not come closer to the table than the planned ones (or than
+        14 mm): then the largest of :attr:`roll_compensation_shares` of the predicted
+        rolling whose tips keep that, or ``plan`` itself if none does."""
         if not self.reach_check:
             return plan
         est = self.estimator.estimate
         shifts = self._rolling(plan, axis, self.goal.position, self.goal_rotation)
-        points, tips = compensated_contacts(
-            self.ctrl.object_half_sizes,
-            axis,
-            plan.points_local,
-            plan.normals_local,
-            shifts,
-            self.ctrl.tip_radius,
-        )
-        low = float(np.min((est.position + plan.tips_local @ est.rotation.T)[:, 2]))
-        if float(np.min((est.position + tips @ est.rotation.T)[:, 2])) < min(low, 0.014):
-            return plan
-        return replace(plan, points_local=points, tips_local=tips)
+        low = min(float(np.min((est.position + plan.tips_local @ est.rotation.T)[:, 2])), 0.014)
+        for share in self.roll_compensation_shares:
+            points, tips = compensated_contacts(
+                self.ctrl.object_half_sizes,
+                axis,
+                plan.points_local,
+                plan.normals_local,
+                share * shifts,
+                self.ctrl.tip_radius,
+            )
+            if float(np.min((est.position + tips @ est.rotation.T)[:, 2])) >= low:
+                return replace(plan, points_local=points, tips_local=tips)
+        return plan
 
     def _rolls_off(
         self,
@@ -1256,7 +1284,7 @@ class TriFingerSystem:
         last = self.fsm.history[-1]
         failed = last.src in ("into", "goal") and last.reason.startswith(("fail", "timeout"))
         if self.cuboid_l4 and failed and self.plan is not None and self.plan is self._hinge_plan:
-            self._failed_plans.append(self.plan)
+            self._failed_plans.append(self._hinge_planned or self.plan)
         self._in_into = False
         held = list(self.ctrl.fingers)
         normals_local = None if self.plan is None else self.plan.normals_local
