@@ -277,6 +277,21 @@ def test_fsm_limits_take_a_positive_number_or_none_and_name_bad_values(name, def
     assert getattr(system, name) is None
 
 
+def test_roll_compensation_shares_take_numbers_in_0_1_and_name_bad_values():
+    from wbc.trifinger.benchmark import Pose
+    from wbc.trifinger.fsm import TriFingerSystem
+
+    goal = Pose(np.array([0.0, 0.0, 0.07]), np.array([1.0, 0.0, 0.0, 0.0]))
+    system = TriFingerSystem(make_scene("cuboid"), goal, 4)
+    assert system.roll_compensation_shares == (1.0, 0.75, 0.5, 0.25)  # the default
+    system.roll_compensation_shares = [1, 0.5]
+    assert system.roll_compensation_shares == (1.0, 0.5)
+    for bad in ((), (1.0, 0.0), (1.5,), (float("nan"),), 0.5, "1", (True,), None):
+        with pytest.raises(InvalidInput, match="roll_compensation_shares must be"):
+            system.roll_compensation_shares = bad
+        assert system.roll_compensation_shares == (1.0, 0.5)  # unchanged
+
+
 def test_a_nudge_far_off_the_goal_does_not_join_the_grasp():
     """Fresh L4 goal 204: the goal hinge hung the cuboid ~90 deg off its goal orientation and
     the nudge's finger joined the grasp at 7.52 s, the QP failed 1.1 s later and the cuboid

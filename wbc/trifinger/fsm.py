@@ -465,9 +465,7 @@ class TriFingerSystem:
         #: 0.021 / 0.027, but 0 / 6 / 18 0.008 / 0.014 / 0.051 -> 0.027 / 0.026 / 0.087 and
         #: goal 2, after drops, 0.060 -> 0.43); compensating only predicted rolls <= 8 mm: 0.0898
         self.roll_compensation = True
-        #: with :attr:`roll_compensation`: the shares of the predicted rolling tried, largest
-        #: first, until the moved tips keep clear of the table (``(1.0,)``: all or nothing)
-        self.roll_compensation_shares: tuple[float, ...] = _COMPENSATION_SHARES
+        self.roll_compensation_shares = _COMPENSATION_SHARES
         #: the cuboid at level 4, a goal hinge: first look for one whose fingers' lower links
         #: clear the cuboid at the goal pose in the goal orientation, then (none found) for one
         #: that clears it at the goal in its orientation now. L4 goal 7 after its roll: finger
@@ -644,6 +642,29 @@ class TriFingerSystem:
         self._join_max_error_rad = _positive_or_none(
             angle_rad, "join_max_error_rad", "angle", "rad"
         )
+
+    @property
+    def roll_compensation_shares(self) -> tuple[float, ...]:
+        """Cuboid L4, with :attr:`roll_compensation`: the shares of the predicted rolling
+        tried, in this order, until the moved tips keep clear of the table (``(1.0,)``: all
+        or nothing). Each in (0, 1]; at least one."""
+        return self._roll_compensation_shares
+
+    @roll_compensation_shares.setter
+    def roll_compensation_shares(self, shares) -> None:
+        try:
+            if isinstance(shares, str) or any(isinstance(x, (bool, str)) for x in shares):
+                raise TypeError
+            values = tuple(float(x) for x in shares)
+        except (TypeError, ValueError):
+            raise InvalidInput(
+                f"roll_compensation_shares must be a sequence of numbers in (0, 1], got {shares!r}"
+            ) from None
+        if not values or not all(0.0 < x <= 1.0 for x in values):
+            raise InvalidInput(
+                f"roll_compensation_shares must be one or more numbers in (0, 1], got {shares!r}"
+            )
+        self._roll_compensation_shares = values
 
     # ------------------------------------------------------------------ helpers
     def _object_rotation(self) -> np.ndarray:
