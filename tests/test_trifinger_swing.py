@@ -171,43 +171,51 @@ def test_estimator_swing_rate_interval_must_be_positive():
         ObjectEstimator(1.0, swing_rate=True, swing_rate_max_dt_s=0.0)
 
 
-def _hold_swing_deg(damping: bool) -> float:
-    """L4 goal 13 (the cuboid hung from its goal hinge from ~9.6 s), nudges off: the range
-    (peak to peak, deg) of its angle about the hinge line over 11-12 s."""
+def _hold_swing_deg(goal: int, damping: bool | None) -> float:
+    """Cuboid L4 ``goal``, nudges off: the range (peak to peak, deg) of its angle about the
+    hinge line over 0.5-1.5 s after it hangs at the goal (the goal hinge's reference over);
+    ``damping`` None: the system's default."""
     from wbc.trifinger.benchmark import goal_set
     from wbc.trifinger.episode import EpisodeConfig, make_scene, run_episode
 
     scene = make_scene("cuboid")
     half = 0.5 * np.array(scene.params["cuboid_size_m"])
-    task = goal_set(4, 14, half_sizes_m=half)[13]
-    goal = pin.Quaternion(*task.goal.quaternion).toRotationMatrix()
-    angles = []
+    task = goal_set(4, goal + 1, half_sizes_m=half)[goal]
+    goal_rotation = pin.Quaternion(*task.goal.quaternion).toRotationMatrix()
+    hung = {"t": None, "angles": []}
 
     def watch(t, plant, system):
-        system.swing_damping, system.nudge = damping, False
-        if 11.0 <= t <= 12.0 and system.state == "goal" and len(system.plan.fingers) == 2:
+        if damping is not None:
+            system.swing_damping = damping
+        system.nudge = False
+        at_goal = (
+            system.state == "goal"
+            and len(system.ctrl.fingers) == 2
+            and system._current_primitive().kind == "goal"
+            and system._ref.done(t)
+        )
+        if at_goal and hung["t"] is None:
+            hung["t"] = t
+        if hung["t"] is not None and hung["t"] + 0.5 <= t <= hung["t"] + 1.5:
+            assert at_goal, (t, system.state)  # still hung from the same two
             _, quat = plant.object_pose("object")
             rotation = pin.Quaternion(*quat).toRotationMatrix()
-            f = list(system.plan.fingers)
+            f = list(system.ctrl.fingers)
             d = system.tips[f[1]] - system.tips[f[0]]
-            angles.append(float(pin.log3(goal @ rotation.T) @ d) / float(np.linalg.norm(d)))
+            error = pin.log3(goal_rotation @ rotation.T)
+            hung["angles"].append(float(error @ d) / float(np.linalg.norm(d)))
 
-    config = EpisodeConfig(object="cuboid", seconds=12.0, stop_when_held=False, record=False)
+    config = EpisodeConfig(object="cuboid", seconds=10.2, stop_when_held=False, record=False)
     run_episode(task, config, on_tick=watch)
-    assert len(angles) > 900  # held the whole second
-    return float(np.degrees(np.ptp(angles)))
+    assert len(hung["angles"]) > 990, hung["t"]  # the whole second
+    return float(np.degrees(np.ptp(hung["angles"])))
 
 
 def test_hung_cuboid_swing_is_damped_at_the_goal():
-    """With swing_damping the hung cuboid's swing about the hinge line dies out: 0.24 deg
-    peak to peak over 11-12 s in the run that set the bound of 1 deg (8.1 deg over 9.6-10 s
-    as the damping came on)."""
-    assert _hold_swing_deg(True) < 1.0
-
-
-@pytest.mark.slow
-def test_hung_cuboid_swings_on_without_the_damping():
-    """The same hold without it: the position PID leaves the swing undamped, and it grows
-    (10.6 deg peak to peak over 9.6-10 s, 18.3 deg over 11-12 s in the run that set the
-    bound of 10 deg)."""
-    assert _hold_swing_deg(False) > 10.0
+    """Fresh L4 goal 560, hung at the goal from 8.66 s: with swing_damping (on at level 4 by
+    default since session 31) its swing about the hinge line over 0.5-1.5 s from then is
+    0.47 deg peak to peak, without it 2.2 deg (the position PID leaves the swing undamped;
+    two point contacts have no torsional friction). (L4 goal 13 showed it before, 0.24
+    against 18 deg; the episode has changed since and no longer swings without it.)"""
+    damped, undamped = _hold_swing_deg(560, None), _hold_swing_deg(560, False)
+    assert damped < 1.0 and undamped > 1.5, (damped, undamped)

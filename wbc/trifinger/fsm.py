@@ -64,7 +64,8 @@ first after all; a hinge or roll grasp that failed is not planned again. The goa
 contacts are moved against their predicted rolling (:attr:`TriFingerSystem.roll_compensation`,
 :func:`~wbc.trifinger.hinge.compensated_contacts`), so that they roll to the planned places,
 opposite each other (by a part of the prediction if all of it would take a tip nearer the
-table). Held at the goal
+table). Hung at the goal, the reference over, its swing about the hinge line is damped (not
+while a nudge is on a face). Held at the goal
 more than 0.1 rad off about the hinge line, the resting finger nudges it: with
 ``three_finger_hold`` (the default) and the cuboid less than ``join_max_error_rad`` (45 deg)
 off its goal orientation it presses into a face until its sensor feels it, and its contact
@@ -482,11 +483,18 @@ class TriFingerSystem:
         #: 11 / 12 / 16 / 17 0.041 / 0.096 / 0.158 / 0.077 / 0.070 / 0.044 -> 0.016 / 0.020 /
         #: 0.110 / 0.014 / 0.015 / 0.029; goals 10 / 14 0.101 / 0.014 -> 0.256 / 0.129)
         self.roll_carry = True
-        #: the cuboid at level 4, hung from its hinge: the controller damps its swing about
-        #: the hinge line (:attr:`TriFingerController.swing_damping`), except while the
-        #: resting finger nudges it (the nudging tip is a stop the swing model does not know).
-        #: Off: it damps the swing (L4 goal 13: ±7.5 deg at 0.45 s, undamped, to still within
-        #: ~1 s), but the cuboid then rests where the contacts' friction holds it, and on the
+        #: the cuboid, hung from its hinge: the controller damps its swing about the hinge
+        #: line (:attr:`TriFingerController.swing_damping`), once the reference is over and,
+        #: at level 4, except while the resting finger's nudge is on a face (the nudging tip
+        #: is a stop the swing model does not know). On at level 4 since session 31: on the
+        #: fresh goals 300-339 / 340-379 0.1401 / 0.0954 -> 0.1229 / 0.0935, and on 540-579,
+        #: by a rule set before that run (its mean must go down), 0.1630 -> 0.1396 (goals
+        #: 551 / 560 / 562 0.336 / 0.604 / 0.384 -> 0.055 / 0.078 / 0.045, 542 0.053 ->
+        #: 0.240). Fresh goal 509 without it: hung at the goal the cuboid swung ±15 deg about
+        #: the line at ~2 Hz for 2 s, and a tip lost the grasp at 14.3 s (0.467).
+        #: Before, it was off at level 4 since an early version; on, it damps the swing (L4
+        #: goal 13: ±7.5 deg at 0.45 s, undamped, to still within ~1 s), but the cuboid
+        #: then rests where the contacts' friction holds it, and on the
         #: 20 level-4 goals (v5 code, mean 0.0585) it was 0.0807 (swing regulated to straight
         #: down; goal 18 dropped 0.051 -> 0.40, goal 0 0.008 -> 0.072, goal 3 0.031 -> 0.011),
         #: 0.0678 with the nudge off too; at 2d3678d (0.0590), regulated to its 1 s mean: 0.0727.
@@ -501,7 +509,7 @@ class TriFingerSystem:
         #: level 3 goal 234 the damped hold at the goal oscillated (~2.5 Hz, growing) until
         #: the QP failed at 11.3 s (0.177; 0.0026 without): a finger held it with a joint at
         #: its limit, which the limit check (below) keeps out of the placements (0.0015)
-        self.swing_damping = self.cuboid_reach
+        self.swing_damping = self.cuboid_reach or self.cuboid_l4
         #: the cuboid at levels 1-3: a placement whose finger would reach its contact at the
         #: end of the move (the goal, an intermediate point) with a joint within
         #: _LIMIT_MARGIN_RAD of a position limit is out of reach
