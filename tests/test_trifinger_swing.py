@@ -171,10 +171,14 @@ def test_estimator_swing_rate_interval_must_be_positive():
         ObjectEstimator(1.0, swing_rate=True, swing_rate_max_dt_s=0.0)
 
 
-def _hold_swing_deg(goal: int, damping: bool | None) -> float:
+def _hold_swing_deg(
+    goal: int, seconds: float, damping: bool | None, free_moment: bool | None = None
+) -> float:
     """Cuboid L4 ``goal``, nudges off: the range (peak to peak, deg) of its angle about the
-    hinge line over 0.5-1.5 s after it hangs at the goal (the goal hinge's reference over);
-    ``damping`` None: the system's default."""
+    hinge line over 0.5-1.5 s after it hangs at the goal (the goal hinge's reference over),
+    in an episode of ``seconds`` [s];
+    ``damping`` (the system's ``swing_damping``) and ``free_moment`` (the controller's
+    ``swing_free_moment``) None: the defaults."""
     from wbc.trifinger.benchmark import goal_set
     from wbc.trifinger.episode import EpisodeConfig, make_scene, run_episode
 
@@ -187,6 +191,8 @@ def _hold_swing_deg(goal: int, damping: bool | None) -> float:
     def watch(t, plant, system):
         if damping is not None:
             system.swing_damping = damping
+        if free_moment is not None:
+            system.ctrl.swing_free_moment = free_moment
         system.nudge = False
         at_goal = (
             system.state == "goal"
@@ -205,7 +211,7 @@ def _hold_swing_deg(goal: int, damping: bool | None) -> float:
             error = pin.log3(goal_rotation @ rotation.T)
             hung["angles"].append(float(error @ d) / float(np.linalg.norm(d)))
 
-    config = EpisodeConfig(object="cuboid", seconds=10.2, stop_when_held=False, record=False)
+    config = EpisodeConfig(object="cuboid", seconds=seconds, stop_when_held=False, record=False)
     run_episode(task, config, on_tick=watch)
     assert len(hung["angles"]) > 990, hung["t"]  # the whole second
     return float(np.degrees(np.ptp(hung["angles"])))
@@ -214,8 +220,21 @@ def _hold_swing_deg(goal: int, damping: bool | None) -> float:
 def test_hung_cuboid_swing_is_damped_at_the_goal():
     """Fresh L4 goal 560, hung at the goal from 8.66 s: with swing_damping (on at level 4 by
     default since session 31) its swing about the hinge line over 0.5-1.5 s from then is
-    0.47 deg peak to peak, without it 2.2 deg (the position PID leaves the swing undamped;
+    0.49 deg peak to peak, without it 2.2 deg (the position PID leaves the swing undamped;
     two point contacts have no torsional friction). (L4 goal 13 showed it before, 0.24
     against 18 deg; the episode has changed since and no longer swings without it.)"""
-    damped, undamped = _hold_swing_deg(560, None), _hold_swing_deg(560, False)
+    damped, undamped = _hold_swing_deg(560, 10.2, None), _hold_swing_deg(560, 10.2, False)
     assert damped < 1.0 and undamped > 1.5, (damped, undamped)
+
+
+def test_swing_damping_force_is_not_traded_against_a_moment_about_the_line():
+    """Fresh L4 goal 509, hung at the goal from 12.34 s at a 31 mm swing length: asked for no
+    moment about the hinge line, the wrench task pinned the tips' total force through the
+    cuboid's centre (with the tips on the line that moment is set by the total force), and
+    the QP's force across the line followed the swing angle (+30 mN for +16 asked) instead
+    of damping it: 23 deg peak to peak over 0.5-1.5 s from then (38 deg undamped). Without
+    that row (``swing_free_moment``; off by default, see there) the QP realises the damping
+    force and the swing is gone: 0.9 deg."""
+    free = _hold_swing_deg(509, 13.9, None, free_moment=True)
+    pinned = _hold_swing_deg(509, 13.9, None)
+    assert free < 2.0 and pinned > 10.0, (free, pinned)

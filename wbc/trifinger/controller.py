@@ -477,6 +477,15 @@ class TriFingerController:
         #: them with the force across the line (:func:`~wbc.trifinger.hinge.swing_gains`;
         #: needs an estimate whose angular velocity has the swing's rate; default off)
         self.swing_damping = False
+        #: ... and while it damps, the wrench task does not ask for a moment about the
+        #: hinge line (:meth:`_free_swing_moment`). Off by default. With it the QP realises
+        #: the damping force: fresh L4 goal 509, hung at the goal from a 31 mm swing length,
+        #: 23 deg peak to peak over 0.5-1.5 s without it, 0.9 deg with it (the QP's force
+        #: across the line +30 mN for +16 asked, with it +22 for +18). But on the fresh L4
+        #: goals 300-339 / 340-379 (session 31) 0.1229 / 0.0935 without it, 0.1353 / 0.1082
+        #: with it (goals 314 / 352 / 359 0.144 / 0.001 / 0.082 -> 0.63 / 0.33 / 0.34, drops
+        #: after QP failures); levels 1-3 not measured with it
+        self.swing_free_moment = False
         #: the last swing state (:func:`~wbc.trifinger.hinge.swing_state`) and gains, or None
         self.swing: tuple | None = None
         #: the swing angle the damping regulates to: θ low-passed with this time constant [s]
@@ -555,6 +564,7 @@ class TriFingerController:
                 moment = np.full(3, MOMENT_ARM_M**-2)
             weight = g.wrench_weight * np.r_[np.ones(3), moment]
             self.wrench_task = ObjectWrenchTask("object_wrench", names, weight=weight)
+            self._wrench_weight = weight
             self.squeeze_task = SqueezeForceTask(
                 "squeeze", names, normal_force=g.squeeze_force_N, weight=g.squeeze_weight
             )
@@ -739,6 +749,25 @@ class TriFingerController:
         self.swing = state + (K,)
         return u, theta - rest, theta_rate, K
 
+    def _free_swing_moment(self, line: np.ndarray | None) -> None:
+        """With the swing damped: the wrench task's moment rows in axes whose first is the
+        hinge ``line`` (unit (3,), world), that row unweighted, so the force across the line
+        that damps the swing is not traded against a moment about the line (with the tips
+        on the line that moment is set by the total force; asked to be zero it pins the
+        total force through the centre). None: world axes, every row weighted again."""
+        task = self.wrench_task
+        if line is None:
+            if task.moment_axes is not None:
+                task.set_moment_axes(None)
+                task.set_weight(self._wrench_weight)
+            return
+        a = np.cross(line, np.eye(3)[int(np.argmin(np.abs(line)))])
+        a /= np.linalg.norm(a)
+        task.set_moment_axes(np.column_stack([line, a, np.cross(line, a)]))
+        weight = self._wrench_weight.copy()
+        weight[3] = 0.0
+        task.set_weight(weight)
+
     def object_inertia_world(self, rotation: np.ndarray) -> np.ndarray:
         return rotation @ self.object_inertia @ rotation.T
 
@@ -777,6 +806,8 @@ class TriFingerController:
             self.wrench_task.set_target(wrench)
             if self.inertia_moment_weights:
                 self.wrench_task.set_moment_axes(estimate.rotation)
+            elif self.swing_free_moment:
+                self._free_swing_moment(None if swing is None else free)
             self.squeeze_task.set_object_center(estimate.position)
             omega = estimate.angular_velocity
             if self.coupling_task is not None:
