@@ -756,6 +756,8 @@ class TriFingerController:
         on the line that moment is set by the total force; asked to be zero it pins the
         total force through the centre). None: world axes, every row weighted again."""
         task = self.wrench_task
+        if task is None:
+            return
         if line is None:
             if task.moment_axes is not None:
                 task.set_moment_axes(None)
