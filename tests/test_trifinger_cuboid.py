@@ -669,19 +669,12 @@ def _level1_goal4(gains=None):
 def test_cuboid_long_carry_is_set_down_at_the_goal():
     """L1 goal 4: a 20 cm carry to near the arena edge. At the levels 1-3 carry speed (0.10
     m/s) the cuboid is held at the goal within the level's target cost (0.0011 at 15 s in the
-    20-goal table); at 0.15 m/s it swung in the grasp and was lost (0.118)."""
+    20-goal table); at 0.15 m/s it swung in the grasp and was lost (0.118) when the speed was
+    chosen. (A slow test said so until session 31, when it had gone stale: 0.00085 at 0.15
+    m/s with the code since.)"""
     result = _level1_goal4()
     assert result.cost <= 0.005, (result.cost, result.events)
     assert result.success
-
-
-@pytest.mark.slow
-def test_cuboid_long_carry_at_the_default_speed_is_lost():
-    """The same goal at 0.15 m/s (the default of the other objects and levels): lost."""
-    from wbc.trifinger.controller import Gains
-
-    result = _level1_goal4(Gains.cuboid(1).replace(object_speed_mps=0.15))
-    assert result.cost > 0.05, (result.cost, result.events)
 
 
 def test_level4_cuboid_goal_hinge_keeps_the_lower_links_off_it_at_the_goal():

@@ -188,8 +188,9 @@ class Gains:
         At levels 1-3 the cuboid is carried at 0.10 m/s (the default is 0.15): carried 20 cm
         at 0.15 m/s (L1 goal 4), it swung 20-27 deg in the two-finger grasp as it came off the
         table and about the grasp line as it stopped, and the grasp failed as it was set down
-        (0.118; 0.0008 at 0.10 m/s). Level 4 keeps 0.15 m/s: its rolls and re-grasps need the
-        time.
+        (0.118; 0.0008 at 0.10 m/s; at session 31's code that goal is held at 0.15 m/s too,
+        0.00085, but the carry speed was not measured again). Level 4 keeps 0.15 m/s: its
+        rolls and re-grasps need the time.
 
         Raises:
             InvalidInput: a level not in 1-4.

@@ -17,7 +17,8 @@ most ``roll_max_age_s`` old; older samples leave it as it was (from the start of
 The object swings about that line between two fingertips (the cuboid hung 7 mm below it: a
 ~0.6 s period), and a turn 90 ms late, filtered over ~0.7 s and fed back through the offset of
 the object's centre from the line, drove the swing until the object was thrown (cuboid, level
-3 goal 14 with the noisy camera: 0.351 with the delayed camera's turn, 0.0018 without). With a
+3 goal 14 with the noisy camera: 0.351 with the delayed camera's turn, 0.0018 without; that
+one goal no longer shows it at session 31's code, 0.0038 with the camera's turn). With a
 camera that sees the current pose (the ideal one) the turn is learnt: kept as at the grasp, it
 put level 2 at 0.0019 instead of 0.0008. The position offset is learnt from every sample.
 
