@@ -485,7 +485,8 @@ class TriFingerController:
         #: across the line +30 mN for +16 asked, with it +22 for +18). But on the fresh L4
         #: goals 300-339 / 340-379 (session 31) 0.1229 / 0.0935 without it, 0.1353 / 0.1082
         #: with it (goals 314 / 352 / 359 0.144 / 0.001 / 0.082 -> 0.63 / 0.33 / 0.34, drops
-        #: after QP failures); levels 1-3 not measured with it
+        #: after QP failures); only while no nudge is on 0.1198 / 0.0964, the row at a tenth
+        #: of its weight 0.1291 / 0.1193; levels 1-3 not measured with it
         self.swing_free_moment = False
         #: the last swing state (:func:`~wbc.trifinger.hinge.swing_state`) and gains, or None
         self.swing: tuple | None = None
