@@ -172,16 +172,17 @@ def test_level4_cuboid_failed_hinge_is_not_planned_again():
     from dataclasses import replace
 
     system, _, _ = _cuboid_system(4, 51)
-    planned, first = system._cuboid_hinge_planned()
+    planned, first = system._cuboid_hinge()
     assert not system._failed(planned)
     system._failed_plans.append(replace(planned, points_local=planned.points_local + 0.002))
     assert system._failed(planned)
     again = system._cuboid_hinge()
+    again = None if again is None else again[1]
     assert again is None or not (
         again.fingers == first.fingers and np.allclose(again.points_local, first.points_local)
     )
     system.avoid_failed = False
-    same = system._cuboid_hinge()
+    _, same = system._cuboid_hinge()
     assert same.fingers == first.fingers
     np.testing.assert_allclose(same.points_local, first.points_local)
 

@@ -758,7 +758,7 @@ class TriFingerSystem:
         """The cuboid at level 4: the goal hinge where it lies, else a roll first, else a
         hinge with a larger swing, else carried to the goal at the best yaw."""
         est = self.estimator.estimate
-        pair = self._cuboid_hinge_planned()
+        pair = self._cuboid_hinge()
         if pair is not None:
             self._hinge_planned, self._hinge_plan = pair
             self.primitives = [
@@ -768,7 +768,7 @@ class TriFingerSystem:
         roll = self._cuboid_roll() if self._rolls < MAX_ROLLS else None
         if roll is None:
             # no roll helps (the goal stands it on an end): a hinge with a larger swing
-            pair = self._cuboid_hinge_planned(max(HINGE_LAST_SWING_RAD, self._max_swing()))
+            pair = self._cuboid_hinge(max(HINGE_LAST_SWING_RAD, self._max_swing()))
             if pair is not None:
                 self._hinge_planned, self._hinge_plan = pair
                 self.primitives = [
@@ -828,22 +828,14 @@ class TriFingerSystem:
             max_swing,
         )
 
-    def _cuboid_hinge(self, max_swing: float | None = None) -> GraspPlan | None:
+    def _cuboid_hinge(self, max_swing: float | None = None) -> tuple[GraspPlan, GraspPlan] | None:
         """The cuboid at level 4: the first of :meth:`_hinge_options` (swing at most
         ``max_swing`` [rad], default :meth:`_max_swing`) where it lies that both fingers
         reach, here and at the goal pose, their lower links clear of the cuboid there (see
-        :attr:`goal_link_check`), and that has not failed (:meth:`_failed`), with its
-        contacts moved against their rolling (:attr:`roll_compensation`). None if there
-        is none."""
-        pair = self._cuboid_hinge_planned(max_swing)
-        return None if pair is None else pair[1]
-
-    def _cuboid_hinge_planned(
-        self, max_swing: float | None = None
-    ) -> tuple[GraspPlan, GraspPlan] | None:
-        """:meth:`_cuboid_hinge` as (the plan before the roll compensation, the plan to
-        take). The first is what a failure is remembered by (:meth:`_failed`): the
-        candidates it is compared with are not compensated either."""
+        :attr:`goal_link_check`), and that has not failed (:meth:`_failed`). Returns (that
+        plan, the plan to take: its contacts moved against their rolling with
+        :attr:`roll_compensation`), or None if there is none. A failure is remembered by the
+        first (:meth:`_failed` compares candidates before the compensation too)."""
         est = self.estimator.estimate
         reach = self._reach_now
         checks = [None]
@@ -1312,8 +1304,9 @@ class TriFingerSystem:
             self._into_failures += 1
         last = self.fsm.history[-1]
         failed = last.src in ("into", "goal") and last.reason.startswith(("fail", "timeout"))
-        if self.cuboid_l4 and failed and self.plan is not None and self.plan is self._hinge_plan:
-            self._failed_plans.append(self._hinge_planned or self.plan)
+        hinge = self._hinge_planned  # the failed hinge as planned, before the compensation
+        if self.cuboid_l4 and failed and hinge is not None and self.plan is self._hinge_plan:
+            self._failed_plans.append(hinge)
         self._in_into = False
         held = list(self.ctrl.fingers)
         normals_local = None if self.plan is None else self.plan.normals_local
