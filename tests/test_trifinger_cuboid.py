@@ -642,7 +642,7 @@ def test_held_cuboid_does_not_swing_about_its_grasp_line():
     assert all(h.src != "goal" for h in result.history[1:] if h.t > 5.0)
 
 
-def test_cuboid_gains_carry_slower_below_level_4():
+def test_cuboid_gains_by_level():
     from wbc.errors import InvalidInput
     from wbc.trifinger.controller import Gains
 
@@ -650,6 +650,10 @@ def test_cuboid_gains_carry_slower_below_level_4():
         assert Gains.cuboid(level).object_speed_mps == pytest.approx(0.10)
     assert Gains.cuboid(4).object_speed_mps == pytest.approx(Gains().object_speed_mps)
     assert Gains.cuboid(4).object_speed_mps == pytest.approx(0.15)
+    # the free fingertip motions: faster at level 4 only (its episodes are short of time)
+    assert Gains.cuboid(4).tip_speed_mps == pytest.approx(0.6)
+    for level in (1, 2, 3):
+        assert Gains.cuboid(level).tip_speed_mps == pytest.approx(Gains().tip_speed_mps)
     for level in (1, 4):  # the rest of the cuboid's defaults at every level
         g = Gains.cuboid(level)
         assert (g.squeeze_force_N, g.object_integral_limit_ms) == (0.8, 0.1)

@@ -204,14 +204,15 @@ def test_level4_cuboid_third_finger_joins_and_turns_it_about_the_hinge_line():
 
 def test_level4_cuboid_third_finger_joins_without_qp_failures():
     """L4 goal 59 (training set; the retry was found on it): the third finger joins at
-    7.26 s. From that tick on daqp cycles (fails) on the three-contact QP at the
-    controller's ε 1e-6; solved again with a joined retry regularisation of 1e-4 (the
+    6.57 s (7.26 s with the fingertips' free motions at 0.4 m/s, before 0.6 m/s was the
+    level-4 cuboid's default). From that tick on daqp cycles (fails) on the three-contact QP
+    at the controller's ε 1e-6; solved again with a joined retry regularisation of 1e-4 (the
     default) every tick has a solution. After 0.3 s of such ticks in a row
     (``joined_retry_limit_s``, the default) the system goes back to Reset; with no limit the
-    grasp goes on. Without the retry, ten failed ticks in a row send it back to Reset
-    (7.27 s). The episode is the one the retry was found on: its goal hinge's contacts
-    compensated all or not at all (the shares (1.0,)); with the smaller shares (the default)
-    the join comes later and not every tick after it needs the retry."""
+    grasp goes on. Without the retry, ten failed ticks in a row send it back to Reset. Its
+    goal hinge's contacts are compensated all or not at all (the shares (1.0,)), as when the
+    retry was found; with the smaller shares (the default) the join comes later and not
+    every tick after it needs the retry."""
     from wbc.trifinger.benchmark import goal_set
     from wbc.trifinger.episode import EpisodeConfig, run_episode
 
@@ -253,7 +254,8 @@ def test_level4_cuboid_third_finger_joins_without_qp_failures():
         else:
             # 300 retried ticks in a row: back to Reset, the fingers released
             assert len(capped) == 1 and 0.29 < capped[0] - joins[0] < 0.31, result.events
-            assert result.history[-1].dst == "reset", result.events
+            left = [h for h in result.history if h.src == "goal" and h.t >= capped[0] - 1e-3]
+            assert left and left[0].dst == "reset" and left[0].t - capped[0] < 2e-3, left
 
 
 @pytest.mark.parametrize(
@@ -294,9 +296,10 @@ def test_roll_compensation_shares_take_numbers_in_0_1_and_name_bad_values():
 
 def test_a_nudge_far_off_the_goal_does_not_join_the_grasp():
     """Fresh L4 goal 204: the goal hinge hung the cuboid ~90 deg off its goal orientation and
-    the nudge's finger joined the grasp at 7.52 s, the QP failed 1.1 s later and the cuboid
-    was dropped (0.258). With the gate (``join_max_error_rad``, 45 deg by default) that
-    nudge pushes as a stop and no finger joins."""
+    the nudge's finger joined the grasp (at 7.52 s when the free fingertip motions were 0.4
+    m/s; the QP failed 1.1 s later and the cuboid was dropped, 0.258). With the gate
+    (``join_max_error_rad``, 45 deg by default) that nudge pushes as a stop and no finger
+    joins; without it the finger joins, now at 7.08 s."""
     from wbc.trifinger.benchmark import goal_set
     from wbc.trifinger.episode import EpisodeConfig, run_episode
 
@@ -316,4 +319,4 @@ def test_a_nudge_far_off_the_goal_does_not_join_the_grasp():
     nudges = [e for e in events["default"] if "nudge" in e]
     assert nudges and not any("joins the grasp" in e for e in events["default"]), events
     joins = [float(e.split(" s:")[0]) for e in events[None] if "joins the grasp" in e]
-    assert len(joins) == 1 and 7.4 < joins[0] < 7.6, events
+    assert len(joins) == 1 and 6.98 < joins[0] < 7.18, events

@@ -192,13 +192,28 @@ class Gains:
         0.00085, but the carry speed was not measured again). Level 4 keeps 0.15 m/s: its
         rolls and re-grasps need the time.
 
+        At level 4 the free fingertip motions (Reset, Align, Lower, a nudge's approach) are
+        0.6 m/s (the default is 0.4). Its episodes are short of time: the fresh goals
+        300-339 in 30 s episodes end at 0.0615 (57.5 % success), in 15 s at 0.1229 (30 %),
+        seven of them succeeding within 0.8 s after the 15 s. With 0.6 m/s, 300-339 /
+        340-379 0.1229 / 0.0935 -> 0.0996 / 0.0972, and on the fresh goals 620-659 /
+        660-699 (judged by a rule set before the run) 0.1326 / 0.1422 -> 0.1286 / 0.1308;
+        0.8 m/s on 300-339: 0.1102; the turns at 2 rad/s (the cube's, was 1.5) on 300-339:
+        0.1239.
+
         Raises:
             InvalidInput: a level not in 1-4.
         """
         if level not in (1, 2, 3, 4):
             raise InvalidInput(f"level must be 1, 2, 3 or 4, got {level!r}")
         speed = cls.object_speed_mps if level == 4 else 0.10
-        return cls(object_integral_limit_ms=0.1, squeeze_force_N=0.8, object_speed_mps=speed)
+        tip_speed = 0.6 if level == 4 else cls.tip_speed_mps
+        return cls(
+            object_integral_limit_ms=0.1,
+            squeeze_force_N=0.8,
+            object_speed_mps=speed,
+            tip_speed_mps=tip_speed,
+        )
 
     @classmethod
     def defaults(cls, level: int, elongated: bool = False) -> Gains:
