@@ -206,13 +206,12 @@ class Gains:
         """
         if level not in (1, 2, 3, 4):
             raise InvalidInput(f"level must be 1, 2, 3 or 4, got {level!r}")
-        speed = cls.object_speed_mps if level == 4 else 0.10
-        tip_speed = 0.6 if level == 4 else cls.tip_speed_mps
+        level4 = level == 4
         return cls(
             object_integral_limit_ms=0.1,
             squeeze_force_N=0.8,
-            object_speed_mps=speed,
-            tip_speed_mps=tip_speed,
+            object_speed_mps=cls.object_speed_mps if level4 else 0.10,
+            tip_speed_mps=0.6 if level4 else cls.tip_speed_mps,
         )
 
     @classmethod
