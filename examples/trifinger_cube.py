@@ -24,22 +24,37 @@ from wbc.bench import environment
 from wbc.errors import InvalidInput
 from wbc.trifinger.benchmark import LEVELS, PUBLISHED_COST, TARGET_COST, goal_set
 from wbc.trifinger.controller import Gains, GraspMode
-from wbc.trifinger.episode import EpisodeConfig, make_scene, run_episode
+from wbc.trifinger.episode import EpisodeConfig, make_scene, run_episode, run_episodes
 from wbc.trifinger.fsm import ROTATION_STRATEGIES, STATES
 from wbc.trifinger.grasp import is_elongated
 
 
-def _progress(items, label: str):
+def _progress(items, label: str, total: int):
+    """``items`` as they come, with a progress bar (tqdm if installed) on stderr."""
     try:
         from tqdm import tqdm
-
-        yield from tqdm(items, desc=label, leave=False)
     except ImportError:
-        items = list(items)
-        for k, item in enumerate(items):
-            print(f"\r{label}: {k}/{len(items)}", end="", file=sys.stderr, flush=True)
-            yield item
-        print(f"\r{label}: {len(items)}/{len(items)}", file=sys.stderr)
+        tqdm = None
+    if tqdm is not None:
+        yield from tqdm(items, desc=label, total=total, leave=False)
+        return
+    for k, item in enumerate(items):
+        print(f"\r{label}: {k}/{total}", end="", file=sys.stderr, flush=True)
+        yield item
+    print(f"\r{label}: {total}/{total}", file=sys.stderr)
+
+
+def _filmed(args, level: int, k: int, task, config: EpisodeConfig):
+    """One episode in this process, filmed if it is the first of the first level and
+    ``--video`` is given; (result, wall time [s])."""
+    film = args.video is not None and level == args.level[0] and k == 0
+    video = _LazyVideo(args.video) if film else None
+    t0 = time.perf_counter()
+    result = run_episode(task, config, on_tick=video)
+    wall_s = time.perf_counter() - t0
+    if video is not None:
+        print(f"video: {video.close()}")
+    return result, wall_s
 
 
 def _plots(directory: Path, level: int, k: int, result, mu: float) -> None:
@@ -122,6 +137,12 @@ def main(argv: list[str] | None = None) -> int:
         '{"name": value} or the file `python -m wbc.trifinger.tune --json` writes (its '
         "best_params)",
     )
+    parser.add_argument(
+        "--workers",
+        type=int,
+        default=1,
+        help="episodes in this many processes (the same results as 1; not with --video)",
+    )
     parser.add_argument("--json", type=Path)
     parser.add_argument("--plots", type=Path)
     parser.add_argument("--video", type=Path, help="film the first episode (.mp4)")
@@ -133,6 +154,10 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.episodes < 1:
         parser.error("--episodes must be >= 1")
+    if args.workers < 1:
+        parser.error(f"--workers must be >= 1, got {args.workers}")
+    if args.workers > 1 and args.video is not None:
+        parser.error("--video films in the main process: use it with --workers 1")
     if args.evaluate:
         if "--level" not in (argv if argv is not None else sys.argv[1:]):  # all levels
             args.level = list(LEVELS)
@@ -163,16 +188,14 @@ def main(argv: list[str] | None = None) -> int:
             gains=_gains_for(level, half, changes),
         )
         rows = []
-        for k, task in enumerate(_progress(tasks, f"level {level}")):
-            film = args.video is not None and level == args.level[0] and k == 0
-            video = _LazyVideo(args.video) if film else None
-            t0 = time.perf_counter()
-            result = run_episode(task, config, on_tick=video)
+        if args.workers > 1:
+            done = run_episodes(tasks, config, args.workers)
+        else:
+            done = (_filmed(args, level, k, task, config) for k, task in enumerate(tasks))
+        for k, (result, wall_s) in enumerate(_progress(done, f"level {level}", len(tasks))):
             row = result.summary()
-            row["wall_s"] = time.perf_counter() - t0
+            row["wall_s"] = wall_s
             rows.append(row)
-            if video is not None:
-                print(f"video: {video.close()}")
             if args.plots is not None:
                 _plots(args.plots, level, args.seed + k, result, config_mu(config))
         costs = np.array([r["cost"] for r in rows])

@@ -9,7 +9,8 @@ goal has been held (cost at or below ``hold_cost``) for ``hold_s``.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import time
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -23,7 +24,7 @@ from .benchmark import TARGET_COST, Pose, Task, cost, rotation_angle, success
 from .controller import Gains, GraspMode
 from .fsm import STATES, TriFingerSystem
 
-__all__ = ["EpisodeConfig", "EpisodeResult", "run_episode", "make_scene"]
+__all__ = ["EpisodeConfig", "EpisodeResult", "run_episode", "run_episodes", "make_scene"]
 
 _SCENES: dict[tuple, object] = {}
 
@@ -248,3 +249,36 @@ def run_episode(
         float(np.linalg.norm(pose.position - task.goal.position)),
         rotation_angle(pose.quaternion, task.goal.quaternion),
     )
+
+
+def _timed_episode(job: tuple[Task, EpisodeConfig]) -> tuple[EpisodeResult, float]:
+    """One episode of ``run_episodes`` and its wall time [s] (top level: a pool pickles it)."""
+    t0 = time.perf_counter()
+    result = run_episode(*job)
+    return result, time.perf_counter() - t0
+
+
+def run_episodes(
+    tasks: Iterable[Task], config: EpisodeConfig | None = None, workers: int = 1
+) -> Iterator[tuple[EpisodeResult, float]]:
+    """Run ``tasks`` with one ``config``; yields ``(result, wall time [s])`` in task order.
+
+    With ``workers`` > 1 the episodes run in that many processes (``spawn``: each builds its
+    own scene). An episode does not depend on the process it runs in, so the results are
+    the same as with 1 (the cuboid's and the cube's episodes are bit-repeatable).
+
+    Raises:
+        InvalidInput: ``workers`` not an integer >= 1.
+    """
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise InvalidInput(f"workers must be an integer >= 1, got {workers!r}")
+    config = config if config is not None else EpisodeConfig()
+    jobs = [(task, config) for task in tasks]
+    if workers == 1 or len(jobs) < 2:
+        for job in jobs:
+            yield _timed_episode(job)
+        return
+    import multiprocessing
+
+    with multiprocessing.get_context("spawn").Pool(min(workers, len(jobs))) as pool:
+        yield from pool.imap(_timed_episode, jobs)
