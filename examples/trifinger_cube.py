@@ -119,6 +119,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--episode-seconds", type=float, default=10.0, help="simulated length [s] (benchmark: 15)"
     )
+    parser.add_argument(
+        "--planned-seconds",
+        type=float,
+        default=15.0,
+        help="the episode length the controller is told [s] (default: the benchmark's 15)",
+    )
     parser.add_argument("--full-episodes", action="store_true", help="no early stop")
     cam = parser.add_mutually_exclusive_group()
     cam.add_argument("--camera-noise", action="store_true", help="10 Hz, 90 ms, 2 mm, 2 deg")
@@ -154,6 +160,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.episodes < 1:
         parser.error("--episodes must be >= 1")
+    if not (np.isfinite(args.planned_seconds) and args.planned_seconds > 0):
+        parser.error(f"--planned-seconds must be > 0, got {args.planned_seconds}")
     if args.workers < 1:
         parser.error(f"--workers must be >= 1, got {args.workers}")
     if args.workers > 1 and args.video is not None:
@@ -184,6 +192,7 @@ def main(argv: list[str] | None = None) -> int:
             seconds=args.episode_seconds,
             camera="noisy" if args.camera_noise else "ideal",
             stop_when_held=not args.full_episodes,
+            planned_seconds=args.planned_seconds,
             rotation_strategy=args.l4_strategy,
             gains=_gains_for(level, half, changes),
         )

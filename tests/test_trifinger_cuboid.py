@@ -561,7 +561,7 @@ def test_level4_cuboid_roll_primitive_reaches_its_orientation():
     def watch(t, plant, system):
         if system.state == "place" and "planned" not in seen:
             seen["planned"] = system.primitives[0].rotation.copy()
-            seen["kind"] = system.primitives[0].kind
+            seen["kind"] = system.primitives[0].kind if system.primitives else None
         if "planned" in seen and system.state == "reset" and "error" not in seen:
             r = seen["planned"].T @ system.estimator.estimate.rotation
             seen["error"] = float(np.linalg.norm(pin.log3(r)))
@@ -1001,3 +1001,43 @@ def test_level4_goal_hinge_compensation_is_scaled_down_to_keep_the_tips_off_the_
     points, tips = compensated_contacts(*args, shares[0] * shifts, system.ctrl.tip_radius)
     np.testing.assert_allclose(plans[True].points_local, points, atol=1e-12)
     assert lowest(plans[True].tips_local) >= 0.014
+
+
+def test_level4_cuboid_roll_ending_late_is_held_at_the_goal():
+    """L4 goal 737 (fresh when it was run): its second roll, carried over the goal, is put
+    down at 7.13 s. Told the episode ends at 10 s (the endgame from 5.5 s), the controller
+    does not put it down: the grasp carries it to the goal position (26 mm) and holds it
+    there; told nothing (planned_seconds None), it puts it down."""
+    from wbc.trifinger.benchmark import goal_set
+    from wbc.trifinger.episode import EpisodeConfig, run_episode
+
+    task = goal_set(4, 738, half_sizes_m=CUBOID_HALF_M)[737]
+    runs = {}
+    for planned in (10.0, None):
+        seen: dict = {"states": set()}
+
+        def watch(t, plant, system, seen=seen):
+            seen["states"].add(system.state)
+            seen["kind"] = system.primitives[0].kind if system.primitives else None
+
+        config = EpisodeConfig(
+            object="cuboid", seconds=8.0, planned_seconds=planned, stop_when_held=False
+        )
+        runs[planned] = (run_episode(task, config, on_tick=watch), seen)
+    held, seen = runs[10.0]
+    assert any("held to the end" in e for e in held.events), held.events
+    assert "place" not in seen["states"] and seen["kind"] == "hold"
+    assert held.position_error_m < 0.01, held.position_error_m
+    placed, seen = runs[None]
+    assert "place" in seen["states"] and not any("held" in e for e in placed.events)
+    assert placed.position_error_m > 0.03, placed.position_error_m  # set down on the table
+
+
+def test_planned_seconds_must_be_positive_or_none():
+    from wbc.trifinger.benchmark import goal_set
+    from wbc.trifinger.episode import EpisodeConfig, run_episode
+
+    task = goal_set(4, 1, half_sizes_m=CUBOID_HALF_M)[0]
+    for bad in (0.0, -1.0, float("nan")):
+        with pytest.raises(InvalidInput, match="planned_seconds must be > 0 or None, got"):
+            run_episode(task, EpisodeConfig(object="cuboid", seconds=0.01, planned_seconds=bad))

@@ -61,6 +61,8 @@ class EpisodeConfig:
         hold_cost: cost threshold of "held" (default: the level's target cost).
         seed: seed of the camera noise.
         record: keep per-tick arrays (cost, states, forces).
+        planned_seconds: the episode's length the controller is told [s] (the benchmark's
+            15 s; None: not told). ``seconds`` may end the run earlier: its first part.
         rotation_strategy: level 4, ``"regrasp"``, ``"direct"`` or ``"decompose"`` (see
             :data:`~wbc.trifinger.fsm.ROTATION_STRATEGIES`); max_in_hand_rad: the largest
             turn of the direct strategy [rad].
@@ -76,6 +78,7 @@ class EpisodeConfig:
     hold_cost: float | None = None
     seed: int = 0
     record: bool = True
+    planned_seconds: float | None = 15.0
     rotation_strategy: str = "regrasp"
     max_in_hand_rad: float = 1.8
 
@@ -159,6 +162,9 @@ def run_episode(
         raise InvalidInput(f"unknown camera {config.camera!r}; valid: ['ideal', 'noisy']")
     if not (np.isfinite(config.seconds) and config.seconds > 0):
         raise InvalidInput(f"seconds must be > 0, got {config.seconds!r}")
+    planned = config.planned_seconds
+    if planned is not None and not (np.isfinite(planned) and planned > 0):
+        raise InvalidInput(f"planned_seconds must be > 0 or None, got {planned!r}")
     scene = make_scene(config.object)
     plant = MujocoPlant(scene)
     plant.reset(HOME_CONFIGURATION)
@@ -179,6 +185,7 @@ def run_episode(
         rotation_strategy=config.rotation_strategy,
         max_in_hand_rad=config.max_in_hand_rad,
     )
+    system.episode_end_s = config.planned_seconds
     hold_cost = TARGET_COST[task.level] if config.hold_cost is None else config.hold_cost
     n_ticks = int(round(config.seconds / plant.control_period))
     state_index = {s: k for k, s in enumerate(STATES)}

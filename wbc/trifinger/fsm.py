@@ -177,6 +177,11 @@ _ROLL_CARRY_MIN_M = 0.08  # cuboid L4: a goal this far off: roll it over there [
 _PIVOT_MIN_RAD = float(np.radians(40.0))  # cuboid L4: a hinge swinging it more: pivot [rad]
 _PIVOT_REST_M = 0.003  # cuboid L4: ... if its centre is this close to resting height [m]
 _PIVOT_RATE_RADPS = 1.0  # cuboid L4: the pivot's mean rate [rad/s]
+#: cuboid L4 (TriFingerSystem.endgame_s): a placed primitive (a roll, a carry) that ends
+#: less than this before the episode's end is not put down: there is no time left for the
+#: regrasp and the goal hinge after it (Place, Reset, Align, Lower, Into and a goal hinge's
+#: reference take ~6 s), and the cost counts the pose at the end [s]
+_ENDGAME_S = 4.5
 #: the signs of a box's eight corners in its frame
 _CORNER_SIGNS = np.array([[i, j, k] for i in (-1, 1) for j in (-1, 1) for k in (-1, 1)])
 _SAME_PLAN_M = 0.003  # cuboid L4: contacts this close (object frame): the same grasp [m]
@@ -451,6 +456,18 @@ class TriFingerSystem:
         #: the cuboid at level 4, hung at the goal: the resting finger nudges it about the
         #: hinge line towards the goal orientation (:meth:`_nudge`)
         self.nudge = True
+        #: the episode's length [s] if the controller is told it (the benchmark's episodes
+        #: have a fixed length; :func:`~wbc.trifinger.episode.run_episode` sets it), else None
+        self.episode_end_s: float | None = None
+        #: the cuboid at level 4 with :attr:`episode_end_s` known: a placed primitive (a
+        #: roll, a carry) that ends less than this [s] before the episode's end is not put
+        #: down; the grasp carries the object to the goal position as it is turned and holds
+        #: it there to the end (:meth:`_hold_to_end`). None: off. Fresh goals 737 / 773 put
+        #: a roll down at 12.3 / 12.9 s and ended on the table at 0.514 / 0.518; held:
+        #: 0.273 / 0.296. Screens 300-339 / 340-379 0.0996 / 0.0972 -> 0.0909 / 0.0972, and
+        #: on the fresh goals 860-899 / 900-939 (the rule set before the run: its mean below
+        #: HEAD's) 0.0818 / 0.0907 -> 0.0800 / 0.0849; every goal it changed there improved
+        self.endgame_s: float | None = _ENDGAME_S
         #: the cuboid at level 4: no hinge or roll whose contacts roll off their faces
         #: (:meth:`_rolls_off`)
         self.rolling_check = True
@@ -1822,6 +1839,36 @@ class TriFingerSystem:
         return self._off(self.t, bool(np.linalg.norm(err) > _REST_OFF_M))
 
     def _primitive_done(self, _ctx=None) -> bool:
+        done = self._primitive_over()
+        if done and self._current_primitive().place and self._endgame():
+            self._hold_to_end()
+            return False
+        return done
+
+    def _endgame(self) -> bool:
+        """Cuboid L4: within :attr:`endgame_s` of the episode's end (:attr:`episode_end_s`)."""
+        if not self.cuboid_l4 or self.endgame_s is None or self.episode_end_s is None:
+            return False
+        return self.t > self.episode_end_s - self.endgame_s
+
+    def _hold_to_end(self) -> None:
+        """The placed primitive ends late (:meth:`_endgame`): instead of Place, the grasp
+        carries the object to the goal position in the orientation it has now and holds it
+        there to the end (a ``"hold"`` primitive: no nudge, no swing damping, never done)."""
+        est = self.estimator.estimate
+        goal = np.asarray(self.goal.position, dtype=float)
+        self.primitives = [Primitive("hold", goal, est.rotation, None, False)]
+        self._ref = PoseReference(
+            np.array([est.position, goal]),
+            est.rotation,
+            est.rotation,
+            self.t,
+            self.gains.object_speed_mps,
+            self.gains.rotation_speed_radps,
+        )
+        self.events.append(f"{self.t:.3f} s: held to the end (no time for a regrasp)")
+
+    def _primitive_over(self) -> bool:
         # a placed primitive (flip or yaw step) ends as soon as the object is within
         # _TURN_DONE_RAD of its orientation (in the plant the object can turn ahead of the
         # reference; holding on would carry it past), or on a timeout
