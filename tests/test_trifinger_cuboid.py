@@ -1006,8 +1006,8 @@ def test_level4_goal_hinge_compensation_is_scaled_down_to_keep_the_tips_off_the_
 def test_level4_cuboid_roll_ending_late_is_held_at_the_goal():
     """L4 goal 737 (fresh when it was run): its second roll, carried over the goal, is put
     down at 7.13 s. Told the episode ends at 10 s (the endgame from 5.5 s), the controller
-    does not put it down: the grasp carries it to the goal position (26 mm) and holds it
-    there; told nothing (planned_seconds None), it puts it down."""
+    does not finish it and put it down: from 5.5 s the grasp carries the cuboid to the goal
+    position and holds it there; told nothing (planned_seconds None), it puts it down."""
     from wbc.trifinger.benchmark import goal_set
     from wbc.trifinger.episode import EpisodeConfig, run_episode
 

@@ -177,7 +177,7 @@ _ROLL_CARRY_MIN_M = 0.08  # cuboid L4: a goal this far off: roll it over there [
 _PIVOT_MIN_RAD = float(np.radians(40.0))  # cuboid L4: a hinge swinging it more: pivot [rad]
 _PIVOT_REST_M = 0.003  # cuboid L4: ... if its centre is this close to resting height [m]
 _PIVOT_RATE_RADPS = 1.0  # cuboid L4: the pivot's mean rate [rad/s]
-#: cuboid L4 (TriFingerSystem.endgame_s): a placed primitive (a roll, a carry) that ends
+#: cuboid L4 (TriFingerSystem.endgame_s): a placed primitive (a roll, a carry) under way
 #: less than this before the episode's end is not put down: there is no time left for the
 #: regrasp and the goal hinge after it (Place, Reset, Align, Lower, Into and a goal hinge's
 #: reference take ~6 s), and the cost counts the pose at the end [s]
@@ -459,14 +459,17 @@ class TriFingerSystem:
         #: the episode's length [s] if the controller is told it (the benchmark's episodes
         #: have a fixed length; :func:`~wbc.trifinger.episode.run_episode` sets it), else None
         self.episode_end_s: float | None = None
-        #: the cuboid at level 4 with :attr:`episode_end_s` known: a placed primitive (a
-        #: roll, a carry) that ends less than this [s] before the episode's end is not put
-        #: down; the grasp carries the object to the goal position as it is turned and holds
+        #: the cuboid at level 4 with :attr:`episode_end_s` known: within this [s] of the
+        #: episode's end a placed primitive (a roll, a carry) under way is not finished and
+        #: put down; the grasp carries the object to the goal position as it is and holds
         #: it there to the end (:meth:`_hold_to_end`). None: off. Fresh goals 737 / 773 put
         #: a roll down at 12.3 / 12.9 s and ended on the table at 0.514 / 0.518; held:
         #: 0.273 / 0.296. Screens 300-339 / 340-379 0.0996 / 0.0972 -> 0.0909 / 0.0972, and
         #: on the fresh goals 860-899 / 900-939 (the rule set before the run: its mean below
         #: HEAD's) 0.0818 / 0.0907 -> 0.0800 / 0.0849; every goal it changed there improved
+        #: (the hold only once the primitive ended). The hold at once, also for a primitive
+        #: under way: screens 0.0909 / 0.0972 -> 0.0906 / 0.0947, confirmation 940-979 /
+        #: 980-1019 0.1294 / 0.1103 -> 0.1297 / 0.1083 (5 goals better, 2 worse)
         self.endgame_s: float | None = _ENDGAME_S
         #: the cuboid at level 4: no hinge or roll whose contacts roll off their faces
         #: (:meth:`_rolls_off`)
@@ -1839,11 +1842,10 @@ class TriFingerSystem:
         return self._off(self.t, bool(np.linalg.norm(err) > _REST_OFF_M))
 
     def _primitive_done(self, _ctx=None) -> bool:
-        done = self._primitive_over()
-        if done and self._current_primitive().place and self._endgame():
-            self._hold_to_end()
+        if self._current_primitive().place and self._endgame():
+            self._hold_to_end()  # under way or just begun: held from now on
             return False
-        return done
+        return self._primitive_over()
 
     def _endgame(self) -> bool:
         """Cuboid L4: within :attr:`endgame_s` of the episode's end (:attr:`episode_end_s`)."""
@@ -1852,9 +1854,10 @@ class TriFingerSystem:
         return self.t > self.episode_end_s - self.endgame_s
 
     def _hold_to_end(self) -> None:
-        """The placed primitive ends late (:meth:`_endgame`): instead of Place, the grasp
-        carries the object to the goal position in the orientation it has now and holds it
-        there to the end (a ``"hold"`` primitive: no nudge, no swing damping, never done)."""
+        """A placed primitive in the endgame (:meth:`_endgame`): instead of going on to
+        Place, the grasp carries the object to the goal position in the orientation it has
+        now and holds it there to the end (a ``"hold"`` primitive: no nudge, no swing
+        damping, never done)."""
         est = self.estimator.estimate
         goal = np.asarray(self.goal.position, dtype=float)
         self.primitives = [Primitive("hold", goal, est.rotation, None, False)]
