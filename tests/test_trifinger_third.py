@@ -260,7 +260,12 @@ def test_level4_cuboid_third_finger_joins_without_qp_failures():
 
 @pytest.mark.parametrize(
     "name, default, what",
-    [("joined_retry_limit_s", 0.3, "number"), ("join_max_error_rad", np.radians(45.0), "angle")],
+    [
+        ("joined_retry_limit_s", 0.3, "number"),
+        ("join_max_error_rad", np.radians(45.0), "angle"),
+        ("endgame_s", 4.5, "time"),
+        ("episode_end_s", None, "time"),
+    ],
 )
 def test_fsm_limits_take_a_positive_number_or_none_and_name_bad_values(name, default, what):
     from wbc.trifinger.benchmark import Pose
@@ -268,7 +273,7 @@ def test_fsm_limits_take_a_positive_number_or_none_and_name_bad_values(name, def
 
     goal = Pose(np.array([0.0, 0.0, 0.07]), np.array([1.0, 0.0, 0.0, 0.0]))
     system = TriFingerSystem(make_scene("cuboid"), goal, 4)
-    assert getattr(system, name) == pytest.approx(default)  # the default
+    assert getattr(system, name) == (default if default is None else pytest.approx(default))
     setattr(system, name, 1)
     assert getattr(system, name) == 1.0 and isinstance(getattr(system, name), float)
     for bad in (0.0, -0.3, float("nan"), float("inf"), "0.3", True):

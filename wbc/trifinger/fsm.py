@@ -456,21 +456,17 @@ class TriFingerSystem:
         #: the cuboid at level 4, hung at the goal: the resting finger nudges it about the
         #: hinge line towards the goal orientation (:meth:`_nudge`)
         self.nudge = True
-        #: the episode's length [s] if the controller is told it (the benchmark's episodes
-        #: have a fixed length; :func:`~wbc.trifinger.episode.run_episode` sets it), else None
-        self.episode_end_s: float | None = None
-        #: the cuboid at level 4 with :attr:`episode_end_s` known: within this [s] of the
-        #: episode's end a placed primitive (a roll, a carry) under way is not finished and
-        #: put down; the grasp carries the object to the goal position as it is and holds
-        #: it there to the end (:meth:`_hold_to_end`). None: off. Fresh goals 737 / 773 put
-        #: a roll down at 12.3 / 12.9 s and ended on the table at 0.514 / 0.518; held:
-        #: 0.273 / 0.296. Screens 300-339 / 340-379 0.0996 / 0.0972 -> 0.0909 / 0.0972, and
-        #: on the fresh goals 860-899 / 900-939 (the rule set before the run: its mean below
-        #: HEAD's) 0.0818 / 0.0907 -> 0.0800 / 0.0849; every goal it changed there improved
-        #: (the hold only once the primitive ended). The hold at once, also for a primitive
-        #: under way: screens 0.0909 / 0.0972 -> 0.0906 / 0.0947, confirmation 940-979 /
-        #: 980-1019 0.1294 / 0.1103 -> 0.1297 / 0.1083 (5 goals better, 2 worse)
-        self.endgame_s: float | None = _ENDGAME_S
+        self.episode_end_s = None  # see the property
+        # the cuboid at level 4 with episode_end_s known (see the property endgame_s).
+        # Fresh goals 737 / 773 put
+        # a roll down at 12.3 / 12.9 s and ended on the table at 0.514 / 0.518; held:
+        # 0.273 / 0.296. Screens 300-339 / 340-379 0.0996 / 0.0972 -> 0.0909 / 0.0972, and
+        # on the fresh goals 860-899 / 900-939 (the rule set before the run: its mean below
+        # HEAD's) 0.0818 / 0.0907 -> 0.0800 / 0.0849; every goal it changed there improved
+        # (the hold only once the primitive ended). The hold at once, also for a primitive
+        # under way: screens 0.0909 / 0.0972 -> 0.0906 / 0.0947, confirmation 940-979 /
+        # 980-1019 0.1294 / 0.1103 -> 0.1297 / 0.1083 (5 goals better, 2 worse)
+        self.endgame_s = _ENDGAME_S
         #: the cuboid at level 4: no hinge or roll whose contacts roll off their faces
         #: (:meth:`_rolls_off`)
         self.rolling_check = True
@@ -658,6 +654,28 @@ class TriFingerSystem:
         self._joined_retry_limit_s = _positive_or_none(
             limit_s, "joined_retry_limit_s", "number", "s"
         )
+
+    @property
+    def episode_end_s(self) -> float | None:
+        """The episode's length [s] if the controller is told it (the benchmark's episodes
+        have a fixed length; :func:`~wbc.trifinger.episode.run_episode` sets it), else None."""
+        return self._episode_end_s
+
+    @episode_end_s.setter
+    def episode_end_s(self, seconds: float | None) -> None:
+        self._episode_end_s = _positive_or_none(seconds, "episode_end_s", "time", "s")
+
+    @property
+    def endgame_s(self) -> float | None:
+        """The cuboid at level 4 with :attr:`episode_end_s` known: within this [s] of the
+        episode's end a placed primitive (a roll, a carry) under way is not finished and put
+        down; the grasp carries the object to the goal position as it is and holds it there
+        to the end (:meth:`_hold_to_end`). None: off."""
+        return self._endgame_s
+
+    @endgame_s.setter
+    def endgame_s(self, seconds: float | None) -> None:
+        self._endgame_s = _positive_or_none(seconds, "endgame_s", "time", "s")
 
     @property
     def join_max_error_rad(self) -> float | None:
