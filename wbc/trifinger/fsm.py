@@ -287,6 +287,24 @@ def _positive_or_none(value, name: str, what: str, unit: str) -> float | None:
     return float(value)
 
 
+class _PositiveOrNone:
+    """A settings attribute that holds a finite real number > 0 as a float, or None; a bad
+    value raises :class:`InvalidInput` naming the attribute, ``what`` it must be and its
+    ``unit`` (:func:`_positive_or_none`), and leaves the value as it was."""
+
+    def __init__(self, what: str, unit: str, doc: str):
+        self.what, self.unit, self.__doc__ = what, unit, doc
+
+    def __set_name__(self, owner, name: str) -> None:
+        self.name, self.slot = name, f"_{name}"
+
+    def __get__(self, obj, owner=None):
+        return self if obj is None else getattr(obj, self.slot)
+
+    def __set__(self, obj, value) -> None:
+        setattr(obj, self.slot, _positive_or_none(value, self.name, self.what, self.unit))
+
+
 def _via_points(start: np.ndarray, goal: np.ndarray) -> list[np.ndarray]:
     """Cuboid: the intermediate points [m] to try on the way from ``start`` to ``goal`` (the
     grid of _VIA_STEP_M within _VIA_RADIUS_M of the arena centre, at the height of ``start``),
@@ -643,51 +661,32 @@ class TriFingerSystem:
     def state(self) -> str:
         return self.fsm.state
 
-    @property
-    def joined_retry_limit_s(self) -> float | None:
+    joined_retry_limit_s = _PositiveOrNone(
+        "number",
+        "s",
         """Cuboid L4, three fingers holding: a run of ticks this long [s] that only the
-        regularised retry solved goes back to Reset; None for no limit (see _RETRY_RUN_S)."""
-        return self._joined_retry_limit_s
-
-    @joined_retry_limit_s.setter
-    def joined_retry_limit_s(self, limit_s: float | None) -> None:
-        self._joined_retry_limit_s = _positive_or_none(
-            limit_s, "joined_retry_limit_s", "number", "s"
-        )
-
-    @property
-    def episode_end_s(self) -> float | None:
+        regularised retry solved goes back to Reset; None for no limit (see _RETRY_RUN_S).""",
+    )
+    episode_end_s = _PositiveOrNone(
+        "time",
+        "s",
         """The episode's length [s] if the controller is told it (the benchmark's episodes
-        have a fixed length; :func:`~wbc.trifinger.episode.run_episode` sets it), else None."""
-        return self._episode_end_s
-
-    @episode_end_s.setter
-    def episode_end_s(self, seconds: float | None) -> None:
-        self._episode_end_s = _positive_or_none(seconds, "episode_end_s", "time", "s")
-
-    @property
-    def endgame_s(self) -> float | None:
+        have a fixed length; :func:`~wbc.trifinger.episode.run_episode` sets it), else None.""",
+    )
+    endgame_s = _PositiveOrNone(
+        "time",
+        "s",
         """The cuboid at level 4 with :attr:`episode_end_s` known: within this [s] of the
         episode's end a placed primitive (a roll, a carry) under way is not finished and put
         down; the grasp carries the object to the goal position as it is and holds it there
-        to the end (:meth:`_hold_to_end`). None: off."""
-        return self._endgame_s
-
-    @endgame_s.setter
-    def endgame_s(self, seconds: float | None) -> None:
-        self._endgame_s = _positive_or_none(seconds, "endgame_s", "time", "s")
-
-    @property
-    def join_max_error_rad(self) -> float | None:
+        to the end (:meth:`_hold_to_end`). None: off.""",
+    )
+    join_max_error_rad = _PositiveOrNone(
+        "angle",
+        "rad",
         """Cuboid L4: a nudge joins the grasp only if the cuboid is less than this [rad] off
-        its goal orientation as the nudge begins; None for any error."""
-        return self._join_max_error_rad
-
-    @join_max_error_rad.setter
-    def join_max_error_rad(self, angle_rad: float | None) -> None:
-        self._join_max_error_rad = _positive_or_none(
-            angle_rad, "join_max_error_rad", "angle", "rad"
-        )
+        its goal orientation as the nudge begins; None for any error.""",
+    )
 
     @property
     def roll_compensation_shares(self) -> tuple[float, ...]:
