@@ -1033,6 +1033,41 @@ def test_level4_cuboid_roll_ending_late_is_held_at_the_goal():
     assert placed.position_error_m > 0.03, placed.position_error_m  # set down on the table
 
 
+def test_level4_cuboid_roll_hung_short_is_tipped_onto_its_face():
+    """L4 goal 312 (a screening goal when it was run): its first roll comes off the table
+    hung 49 deg short of its set-down orientation about its long axis (a fingertip slid on
+    an end face). Let go there, it falls back onto the face it lay on; with the roll tip it
+    is turned about its lowest long edge on the table first and lands on the face it should
+    come to."""
+    from wbc.trifinger.benchmark import goal_set
+    from wbc.trifinger.episode import EpisodeConfig, run_episode
+
+    task = goal_set(4, 313, half_sizes_m=CUBOID_HALF_M)[312]
+    landed = {}
+    for tip in (True, False):
+        seen: dict = {}
+
+        def watch(t, plant, system, seen=seen, tip=tip):
+            system.roll_tip = tip
+            prim = system.primitives[0] if system.primitives else None
+            if system.state == "place" and prim is not None and prim.kind == "turn":
+                seen.setdefault("set_down", prim.rotation.copy())
+            elif system.state == "align" and "set_down" in seen and "off_rad" not in seen:
+                _, quat = plant.object_pose("object")
+                rotation = pin.Quaternion(*quat).toRotationMatrix()
+                seen["off_rad"] = np.linalg.norm(pin.log3(seen["set_down"] @ rotation.T))
+
+        config = EpisodeConfig(object="cuboid", seconds=8.5, stop_when_held=False)
+        result = run_episode(task, config, on_tick=watch)
+        landed[tip] = (seen["off_rad"], result.events)
+    off, events = landed[True]
+    assert any("roll tipped" in e for e in events), events
+    assert off < np.radians(10.0), np.degrees(off)
+    off, events = landed[False]
+    assert not any("roll tipped" in e for e in events), events
+    assert off > np.radians(80.0), np.degrees(off)  # back on the face it lay on
+
+
 def test_planned_seconds_must_be_positive_or_none():
     from wbc.trifinger.benchmark import goal_set
     from wbc.trifinger.episode import EpisodeConfig, run_episode

@@ -52,7 +52,8 @@ The cuboid at level 4 (everything gated on ``cuboid_l4``; the geometry in
 :mod:`wbc.trifinger.hinge`): two fingers hang it from a hinge that leaves it in the goal
 orientation and carry it to the goal; if no hinge is reachable where it lies, a regrasp first
 rolls it onto another long face and / or turns it about the vertical (put down 2 mm above the
-table); if no roll helps, a hinge with up to 80 deg of swing; else it is carried to the goal at
+table; a roll that hangs 47.5 deg or more short of its face, with the ``roll_tip``, is turned
+about its lowest long edge onto that face first, or it would fall back); if no roll helps, a hinge with up to 80 deg of swing; else it is carried to the goal at
 the best yaw. With the ``pivot`` (the default) a hinge may swing it up to 95 deg: one that
 swings it more than 40 deg is first stood up about its bottom edge on the far side from the
 line (that edge stays on the table, :class:`~wbc.trifinger.primitives.PivotReference`) until
@@ -177,6 +178,14 @@ _ROLL_CARRY_MIN_M = 0.08  # cuboid L4: a goal this far off: roll it over there [
 _PIVOT_MIN_RAD = float(np.radians(40.0))  # cuboid L4: a hinge swinging it more: pivot [rad]
 _PIVOT_REST_M = 0.003  # cuboid L4: ... if its centre is this close to resting height [m]
 _PIVOT_RATE_RADPS = 1.0  # cuboid L4: the pivot's mean rate [rad/s]
+#: cuboid L4 (TriFingerSystem.roll_tip): a roll put down hanging between these angles short
+#: of (or past) its set-down orientation about its long axis is tipped over its lowest long
+#: edge onto the face it should come to [rad]. Let go from 49-73 deg short (fresh goals 305,
+#: 312, 323, 332) it fell back onto the face it lay on; from up to 46 deg it fell forward
+_ROLL_TIP_RAD = float(np.radians(47.5))
+_ROLL_TIP_MAX_RAD = float(np.radians(100.0))
+#: ... about an edge no corner goes more than this below (the long axis may tilt a little) [m]
+_ROLL_TIP_SINK_M = 0.003
 #: cuboid L4 (TriFingerSystem.endgame_s): a placed primitive (a roll, a carry) under way
 #: less than this before the episode's end is not put down: there is no time left for the
 #: regrasp and the goal hinge after it (Place, Reset, Align, Lower, Into and a goal hinge's
@@ -488,6 +497,19 @@ class TriFingerSystem:
         #: the cuboid at level 4: no hinge or roll whose contacts roll off their faces
         #: (:meth:`_rolls_off`)
         self.rolling_check = True
+        #: the cuboid at level 4, a roll put down hanging more than _ROLL_TIP_RAD short of
+        #: its set-down orientation about its long axis (the fingertips rolled or slid on its
+        #: end faces as it came off the table): once lowered to the table it is turned about
+        #: its lowest long edge, which rests there, onto the face it should come to
+        #: (:meth:`_roll_tip`), instead of let go to fall back onto the face it lay on.
+        #: Screens 300-339 / 340-379 0.0906 / 0.0947 -> 0.0841 / 0.0970, confirmation (a rule
+        #: set before the runs) 1020-1059 / 1060-1099 0.1511 / 0.1202 -> 0.1467 / 0.1202. Of
+        #: the eight rolls it tipped there, four landed on their face (305, 312, 1041, 1053)
+        #: and four fell back; on goal 332 the edge slid 14 mm along the table instead of
+        #: turning (the grasp carries all the weight, so the edge has no load for its
+        #: friction; carrying 20 % or 60 % of it, goals 305 / 312 fell back instead)
+        self.roll_tip = True
+        self._tipping = False
         #: the cuboid at level 4, a goal hinge: its contacts moved against their predicted
         #: rolling (:meth:`_compensated`), so that they arrive opposite each other where the
         #: hinge offset hangs it in the goal orientation (contacts that are not opposite put
@@ -1942,6 +1964,7 @@ class TriFingerSystem:
         self._place_rest_m = half_z
         if self.cuboid_l4 and prim.kind == "turn":
             self._rolls += 1
+        self._tipping = False
         self._resting_since = None
         self._ref = PoseReference(
             np.array([est.position, down]),
@@ -1958,7 +1981,56 @@ class TriFingerSystem:
             return True
         if self.level == 4 and not self.cuboid_l4:
             return self._resting()
-        return self._ref.done(self.t) and self.fsm.time_in_state(self.t) > self._ref.duration + 0.3
+        if not self._ref.done(self.t):
+            return False
+        if self._tipping:
+            return True  # turned onto its face: let go
+        tip = self._roll_tip() if self.roll_tip and self.cuboid_l4 else None
+        if tip is not None:
+            self._tipping = True
+            self._ref = tip
+            self.events.append(f"{self.t:.3f} s: roll tipped {np.degrees(tip.angle):.0f} deg")
+            return False
+        return self.fsm.time_in_state(self.t) > self._ref.duration + 0.3
+
+    def _roll_tip(self) -> PivotReference | None:
+        """Cuboid L4, a roll lowered to the table (:attr:`roll_tip`): if it hangs between
+        _ROLL_TIP_RAD and _ROLL_TIP_MAX_RAD off its set-down orientation about its long axis,
+        the turn by that angle about its lowest long edge (a point on it at the table's
+        height) that lays it on the face it should come to; the centre then goes
+        _PLACE_PRESS_M / 2 further down. None if it hangs nearer (let go, it falls onto that
+        face), or no edge turns it so without a corner going below it."""
+        prim = self._current_primitive()
+        if prim.kind != "turn":
+            return None
+        est = self.estimator.estimate
+        half = self.ctrl.object_half_sizes
+        axis = est.rotation[:, int(np.argmax(half))]
+        angle = float(pin.log3(prim.rotation @ est.rotation.T) @ axis)
+        if not _ROLL_TIP_RAD < abs(angle) < _ROLL_TIP_MAX_RAD:
+            return None
+        corners = (_CORNER_SIGNS * half) @ est.rotation.T  # from the centre, world [m]
+        turn = pin.exp3(axis * angle)
+        for k in np.argsort(corners[:, 2]):
+            point = est.position + corners[k]
+            point[2] = 0.0  # the table's top
+            turned = (corners - corners[k]) @ turn.T  # from that corner, turned
+            if np.min(turned[:, 2]) < -_ROLL_TIP_SINK_M:
+                continue  # this edge would turn the box into the table
+            end_p, end_r = pivoted(point, axis, angle, est.position, est.rotation)
+            duration = max(0.5, 1.875 * abs(angle) / _PIVOT_RATE_RADPS)
+            then = PoseReference(
+                np.array([end_p, end_p - [0.0, 0.0, 0.5 * _PLACE_PRESS_M]]),
+                end_r,
+                end_r,
+                self.t + duration,
+                self.gains.object_speed_mps,
+                self.gains.rotation_speed_radps,
+            )
+            return PivotReference(
+                point, axis, angle, est.position, est.rotation, self.t, duration, then
+            )
+        return None
 
     def _resting(self) -> bool:
         """Level 4 Place: the object rests flat on the table (centre within _REST_TOL_M of
