@@ -186,6 +186,9 @@ _ROLL_TIP_RAD = float(np.radians(47.5))
 _ROLL_TIP_MAX_RAD = float(np.radians(100.0))
 #: ... about an edge no corner goes more than this below (the long axis may tilt a little) [m]
 _ROLL_TIP_SINK_M = 0.003
+#: ... pressed this far into the table (its friction holds the edge: carried as it hangs,
+#: the edge has no load, and L4 goal 332's slid 14 mm along the table instead of turning) [m]
+_ROLL_TIP_PRESS_M = 0.004
 #: cuboid L4 (TriFingerSystem.endgame_s): a placed primitive (a roll, a carry) under way
 #: less than this before the episode's end is not put down: there is no time left for the
 #: regrasp and the goal hinge after it (Place, Reset, Align, Lower, Into and a goal hinge's
@@ -502,12 +505,15 @@ class TriFingerSystem:
         #: end faces as it came off the table): once lowered to the table it is turned about
         #: its lowest long edge, which rests there, onto the face it should come to
         #: (:meth:`_roll_tip`), instead of let go to fall back onto the face it lay on.
-        #: Screens 300-339 / 340-379 0.0906 / 0.0947 -> 0.0841 / 0.0970, confirmation (a rule
-        #: set before the runs) 1020-1059 / 1060-1099 0.1511 / 0.1202 -> 0.1467 / 0.1202. Of
-        #: the eight rolls it tipped there, four landed on their face (305, 312, 1041, 1053)
-        #: and four fell back; on goal 332 the edge slid 14 mm along the table instead of
-        #: turning (the grasp carries all the weight, so the edge has no load for its
-        #: friction; carrying 20 % or 60 % of it, goals 305 / 312 fell back instead)
+        #: With the edge at the table's top: screens 300-339 / 340-379 0.0906 / 0.0947 ->
+        #: 0.0841 / 0.0970, confirmation (a rule set before the runs) 1020-1059 / 1060-1099
+        #: 0.1511 / 0.1202 -> 0.1467 / 0.1202; four of its eight tips there landed on their
+        #: face, and on goal 332 the edge slid 14 mm along the table instead of turning (the
+        #: grasp carries all the weight, so the edge had no load for its friction; carrying
+        #: 20 % or 60 % of it, goals 305 / 312 fell back). With the edge pressed
+        #: _ROLL_TIP_PRESS_M into the table all eight landed, screens -> 0.0767 / 0.0914,
+        #: confirmation 1100-1139 / 1140-1179 0.1043 / 0.0961 -> 0.1043 / 0.0960 (one goal
+        #: changed: few rolls there hang that far short)
         self.roll_tip = True
         self._tipping = False
         #: the cuboid at level 4, a goal hinge: its contacts moved against their predicted
@@ -1996,10 +2002,11 @@ class TriFingerSystem:
     def _roll_tip(self) -> PivotReference | None:
         """Cuboid L4, a roll lowered to the table (:attr:`roll_tip`): if it hangs between
         _ROLL_TIP_RAD and _ROLL_TIP_MAX_RAD off its set-down orientation about its long axis,
-        the turn by that angle about its lowest long edge (a point on it at the table's
-        height) that lays it on the face it should come to; the centre then goes
+        the turn by that angle about its lowest long edge, pressed _ROLL_TIP_PRESS_M into
+        the table, that lays it on the face it should come to; the centre then goes
         _PLACE_PRESS_M / 2 further down. None if it hangs nearer (let go, it falls onto that
-        face), or no edge turns it so without a corner going below it."""
+        face), or no edge turns it so without a corner going more than _ROLL_TIP_SINK_M
+        below it."""
         prim = self._current_primitive()
         if prim.kind != "turn":
             return None
@@ -2013,11 +2020,14 @@ class TriFingerSystem:
         turn = pin.exp3(axis * angle)
         for k in np.argsort(corners[:, 2]):
             point = est.position + corners[k]
-            point[2] = 0.0  # the table's top
+            # the turn about the edge pressed _ROLL_TIP_PRESS_M into the table: the
+            # reference shifted down so that the edge is there
+            start = est.position - [0.0, 0.0, point[2] + _ROLL_TIP_PRESS_M]
+            point[2] = -_ROLL_TIP_PRESS_M
             turned = (corners - corners[k]) @ turn.T  # from that corner, turned
             if np.min(turned[:, 2]) < -_ROLL_TIP_SINK_M:
                 continue  # this edge would turn the box into the table
-            end_p, end_r = pivoted(point, axis, angle, est.position, est.rotation)
+            end_p, end_r = pivoted(point, axis, angle, start, est.rotation)
             duration = max(0.5, 1.875 * abs(angle) / _PIVOT_RATE_RADPS)
             then = PoseReference(
                 np.array([end_p, end_p - [0.0, 0.0, 0.5 * _PLACE_PRESS_M]]),
@@ -2027,9 +2037,7 @@ class TriFingerSystem:
                 self.gains.object_speed_mps,
                 self.gains.rotation_speed_radps,
             )
-            return PivotReference(
-                point, axis, angle, est.position, est.rotation, self.t, duration, then
-            )
+            return PivotReference(point, axis, angle, start, est.rotation, self.t, duration, then)
         return None
 
     def _resting(self) -> bool:
