@@ -642,7 +642,7 @@ class TriFingerSystem:
         self.result = None
         self.events: list[str] = []
         self._traj: MinJerk | None = None
-        self._ref: PoseReference | None = None
+        self._ref: PoseReference | PivotReference | None = None
         self._last_touch_t = 0.0
         self._touch_since: float | None = None
         self._held_since: float | None = None
