@@ -53,8 +53,8 @@ The cuboid at level 4 (everything gated on ``cuboid_l4``; the geometry in
 orientation and carry it to the goal; if no hinge is reachable where it lies, a regrasp first
 rolls it onto another long face and / or turns it about the vertical (put down 2 mm above the
 table; a roll that hangs 47.5 deg or more short of its face, with the ``roll_tip``, is turned
-about its lowest long edge onto that face first, or it would fall back); if no roll helps, a hinge with up to 80 deg of swing; else it is carried to the goal at
-the best yaw. With the ``pivot`` (the default) a hinge may swing it up to 95 deg: one that
+about its lowest long edge onto that face first, or it would fall back); if no roll helps, a
+hinge with up to 80 deg of swing; else it is carried to the goal at the best yaw. With the ``pivot`` (the default) a hinge may swing it up to 95 deg: one that
 swings it more than 40 deg is first stood up about its bottom edge on the far side from the
 line (that edge stays on the table, :class:`~wbc.trifinger.primitives.PivotReference`) until
 it hangs at rest from the line, and lifted from there. A hinge or roll whose fingertips would
