@@ -54,7 +54,8 @@ orientation and carry it to the goal; if no hinge is reachable where it lies, a 
 rolls it onto another long face and / or turns it about the vertical (put down 2 mm above the
 table; a roll that hangs 47.5 deg or more short of its face, with the ``roll_tip``, is turned
 about its lowest long edge onto that face first, or it would fall back); if no roll helps, a
-hinge with up to 80 deg of swing; else it is carried to the goal at the best yaw. With the ``pivot`` (the default) a hinge may swing it up to 95 deg: one that
+hinge with up to 80 deg of swing; else it is carried to the goal at the best yaw. With the
+``pivot`` (the default) a hinge may swing it up to 95 deg: one that
 swings it more than 40 deg is first stood up about its bottom edge on the far side from the
 line (that edge stays on the table, :class:`~wbc.trifinger.primitives.PivotReference`) until
 it hangs at rest from the line, and lifted from there. A hinge or roll whose fingertips would
@@ -515,7 +516,6 @@ class TriFingerSystem:
         #: confirmation 1100-1139 / 1140-1179 0.1043 / 0.0961 -> 0.1043 / 0.0960 (one goal
         #: changed: few rolls there hang that far short)
         self.roll_tip = True
-        self._tipping = False
         #: the cuboid at level 4, a goal hinge: its contacts moved against their predicted
         #: rolling (:meth:`_compensated`), so that they arrive opposite each other where the
         #: hinge offset hangs it in the goal orientation (contacts that are not opposite put
@@ -1970,7 +1970,6 @@ class TriFingerSystem:
         self._place_rest_m = half_z
         if self.cuboid_l4 and prim.kind == "turn":
             self._rolls += 1
-        self._tipping = False
         self._resting_since = None
         self._ref = PoseReference(
             np.array([est.position, down]),
@@ -1989,11 +1988,10 @@ class TriFingerSystem:
             return self._resting()
         if not self._ref.done(self.t):
             return False
-        if self._tipping:
-            return True  # turned onto its face: let go
+        if isinstance(self._ref, PivotReference):
+            return True  # tipped onto its face (Place's own reference is a PoseReference)
         tip = self._roll_tip() if self.roll_tip and self.cuboid_l4 else None
         if tip is not None:
-            self._tipping = True
             self._ref = tip
             self.events.append(f"{self.t:.3f} s: roll tipped {np.degrees(tip.angle):.0f} deg")
             return False
